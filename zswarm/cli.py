@@ -18,10 +18,11 @@ from zswarm.params import ParamError
 COMMANDS: dict[str, tuple[str, str]] = {
     "sim": ("zswarm.sim.commands:sim", "run one configuration in the batch simulator"),
     "sweep": ("zswarm.sim.commands:sweep", "run a parameter grid on every core, resumably"),
-    "up": ("zswarm.net.up", "start router, world, N agents and monitor as processes"),
+    "up": ("zswarm.net.up", "start router, hub, world, N agents and monitor as processes"),
     "agent": ("zswarm.net.agent_node", "one agent process"),
     "world": ("zswarm.net.world_node", "the world process: kinematics and targets"),
     "monitor": ("zswarm.net.monitor_node", "log every tick and show a live status line"),
+    "hub": ("zswarm.net.hub_node", "bundle each tick's agent states into one message (one machine)"),
     "router": ("zswarm.net.router", "a Zenoh router (the Python package acting as zenohd)"),
     "reproduce": ("zswarm.repro.command", "reproduce the paper's figures and claims"),
 }

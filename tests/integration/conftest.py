@@ -170,7 +170,7 @@ def param_args(params: dict[str, Any]) -> list[str]:
 
 
 class Swarm:
-    """Handles on a world + agents + monitor started against one router."""
+    """Handles on a world + agents + monitor (+ hub) started against one router."""
 
     def __init__(self, procs: Procs, swarm: str, endpoint: str, params: dict[str, Any]) -> None:
         self.procs = procs
@@ -179,14 +179,28 @@ class Swarm:
         self.params = params
         self.log_path = procs.dir / "monitor.jsonl"
         self.summary_path = procs.dir / "summary.json"
+        self.hub = False
 
     def common(self) -> list[str]:
         return net_args(self.swarm, self.endpoint) + param_args(self.params)
 
-    def start_agent(self, i: int) -> None:
-        self.procs.start(f"agent{i}", zswarm_cmd("agent", "--id", str(i), *self.common()))
+    def start_agent(self, i: int, name: str | None = None) -> None:
+        flags = ["--hub"] if self.hub else []
+        self.procs.start(name or f"agent{i}", zswarm_cmd("agent", "--id", str(i), *flags, *self.common()))
 
-    def start(self, world_args: list[str] = (), monitor_args: list[str] = ()) -> None:  # type: ignore[assignment]
+    def start_hub(self) -> None:
+        proc = self.procs.start("hub", zswarm_cmd("hub", *self.common()), stdout=True)
+        assert proc.stdout is not None
+        line = proc.stdout.readline().decode()
+        assert line.startswith("ready"), f"hub did not start: {line!r} {self.procs.log('hub')}"
+
+    def start(
+        self, world_args: list[str] = (), monitor_args: list[str] = (), hub: bool = False  # type: ignore[assignment]
+    ) -> None:
+        """Monitor, world, then (with `hub`, after a hub reading for them) the agents."""
+        self.hub = hub
+        if hub:
+            self.start_hub()
         self.procs.start(
             "monitor",
             zswarm_cmd("monitor", "--log", str(self.log_path), "--quiet", *monitor_args, *self.common()),

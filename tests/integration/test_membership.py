@@ -9,7 +9,7 @@ from typing import Any
 
 import pytest
 
-from .conftest import Swarm, wait_for, zswarm_cmd
+from .conftest import Swarm, wait_for
 
 pytestmark = pytest.mark.integration
 
@@ -20,9 +20,10 @@ def alive_at_least_since(sw: Swarm, n: int, since: int) -> dict[str, Any] | None
     return next((r for r in sw.ticks() if r["t"] > since and r["alive"] == n), None)
 
 
-def test_killed_agent_leaves_within_100ms_and_a_restart_rejoins(make_swarm) -> None:  # type: ignore[no-untyped-def]
+@pytest.mark.parametrize("hub", [False, True], ids=["direct", "hub"])
+def test_killed_agent_leaves_within_100ms_and_a_restart_rejoins(make_swarm, hub: bool) -> None:  # type: ignore[no-untyped-def]
     sw: Swarm = make_swarm({**SMALL, "steps": 600})
-    sw.start(world_args=["--pace", "100"])
+    sw.start(world_args=["--pace", "100"], hub=hub)
     wait_for(lambda: sw.last_t() >= 100, 30, "tick 100")
 
     sw.procs.kill("agent2", signal.SIGKILL)
@@ -36,7 +37,7 @@ def test_killed_agent_leaves_within_100ms_and_a_restart_rejoins(make_swarm) -> N
     assert max(r["duration_ms"] for r in around) - normal < 100, around
 
     left_at = sw.last_t()
-    sw.procs.start("agent2-restarted", zswarm_cmd("agent", "--id", "2", *sw.common()))
+    sw.start_agent(2, "agent2-restarted")
     back = wait_for(lambda: alive_at_least_since(sw, 5, left_at), 15, "the restarted agent to rejoin")
 
     summary = sw.wait_end(timeout=30)
@@ -47,6 +48,24 @@ def test_killed_agent_leaves_within_100ms_and_a_restart_rejoins(make_swarm) -> N
     assert counts[0] == 5 and min(counts) == 4 and counts[-1] == 5
     # Once back, it answers every tick: no late commands.
     assert all(r["late"] == [] for r in tk if r["t"] > back["t"] + 1)
+
+
+def test_a_killed_hub_slows_the_swarm_but_agents_read_directly_and_it_finishes(make_swarm) -> None:  # type: ignore[no-untyped-def]
+    sw: Swarm = make_swarm({**SMALL, "steps": 400})
+    sw.start(world_args=["--pace", "100"], hub=True)
+    wait_for(lambda: sw.last_t() >= 100, 30, "tick 100")
+    sw.procs.kill("hub", signal.SIGKILL)
+    killed_at = sw.last_t()
+    summary = sw.wait_end(timeout=30)
+    tk = sw.ticks()
+    assert [r["t"] for r in tk] == list(range(400)) and summary["ticks"] == 400
+    assert all(r["alive"] == 5 for r in tk), "losing the hub loses no agent"
+    # At most the tick or two in flight when the hub died wait for their
+    # deadline; from then on every agent reads the others directly.
+    assert all(r["late"] == [] for r in tk if r["t"] > killed_at + 3)
+    for i in range(5):
+        after_switch = sw.procs.log(f"agent{i}").split("reading the hub's bundles")[-1]
+        assert "reading the other agents' states directly" in after_switch
 
 
 def test_frozen_agent_leaves_within_the_lease_and_rejoins_when_resumed(make_swarm) -> None:  # type: ignore[no-untyped-def]

@@ -18,14 +18,15 @@ pytestmark = pytest.mark.integration
 PARITY = {"n_agents": 10, "k": 5, "memory": 20, "arena": 8.0, "policy": "evasive", "steps": 300, "seed": 5}
 
 
-def test_lockstep_processes_reproduce_the_simulator(make_swarm) -> None:  # type: ignore[no-untyped-def]
+@pytest.mark.parametrize("hub", [False, True], ids=["direct", "hub"])
+def test_lockstep_processes_reproduce_the_simulator(make_swarm, hub: bool) -> None:  # type: ignore[no-untyped-def]
     params = Params.from_dict(PARITY)
     ref = engine.run(initial_world(params), params, params.steps, record=True)
     assert ref.trace is not None
     assert ref.covered > 0 and ref.engaged > 0, "parameters too quiet to test parity"
 
     sw: Swarm = make_swarm(PARITY)
-    sw.start(monitor_args=["--positions"])
+    sw.start(monitor_args=["--positions"], hub=hub)
     summary = sw.wait_end(timeout=90)
 
     tk = sw.ticks()

@@ -52,7 +52,7 @@ def test_up_stops_every_process_within_2s_on_a_signal(
                                       str(run_dir), "--quiet", "--swarm", swarm))  # fmt: skip
     wait_for(lambda: len(ticks(read_jsonl(run_dir / "monitor.jsonl"))) >= 20, 30, "20 ticks")
     pids = children(run_dir)
-    assert len(pids) == 5 + 3
+    assert len(pids) == 5 + 4  # agents; router, hub, world, monitor
     began = time.monotonic()
     up.send_signal(sig)
     up.wait(5)
@@ -81,9 +81,9 @@ def test_invalid_parameters_are_refused_at_start(argv: list[str], named: str) ->
 @pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM], ids=["SIGINT", "SIGTERM"])
 def test_each_process_closes_its_session_and_exits_within_2s(make_swarm, sig: int) -> None:  # type: ignore[no-untyped-def]
     sw = make_swarm({"n_agents": 3, "k": 2, "steps": 100000})
-    sw.start(world_args=["--pace", "100"])
+    sw.start(world_args=["--pace", "100"], hub=True)
     wait_for(lambda: sw.last_t() >= 10, 30, "tick 10")
-    names = ["agent0", "world", "monitor", "router"]
+    names = ["agent0", "hub", "world", "monitor", "router"]
     for name in names:
         began = time.monotonic()
         sw.procs.kill(name, sig)

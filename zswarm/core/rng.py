@@ -60,3 +60,33 @@ def uniform(seed: int, purpose: int, entity: ArrayLike, counter: ArrayLike) -> N
     z = _mix64(z + cnt * np.uint64(GOLDEN))
     out: NDArray[np.float64] = (z >> np.uint64(11)).astype(np.float64) * (1.0 / 9007199254740992.0)
     return out
+
+
+def uniform_one(seed: int, purpose: int, entity: int, counter: int) -> float:
+    """`uniform` for one (entity, counter) pair in plain Python ints: the same bits.
+
+    For a caller that needs one draw per call (an agent process stepping one
+    agent), where numpy's per-call overhead dominates. `& MASK64` after every
+    product and sum is the uint64 wrap-around of the array version, and
+    `entity * GOLDEN & MASK64` equals the wrapped product of the entity's
+    two's-complement uint64 with GOLDEN, so negative ids and counters agree too.
+    """
+    # _mix64 written out four times (a loop costs half as much again): two
+    # rounds give stream_key, one follows folding in the entity, one follows
+    # adding the counter, as in `uniform`.
+    z = (seed * GOLDEN + purpose) & MASK64
+    z = (z ^ (z >> 30)) * MUL1 & MASK64
+    z = (z ^ (z >> 27)) * MUL2 & MASK64
+    z ^= z >> 31
+    z = (z ^ (z >> 30)) * MUL1 & MASK64
+    z = (z ^ (z >> 27)) * MUL2 & MASK64
+    z ^= z >> 31
+    z ^= entity * GOLDEN & MASK64
+    z = (z ^ (z >> 30)) * MUL1 & MASK64
+    z = (z ^ (z >> 27)) * MUL2 & MASK64
+    z ^= z >> 31
+    z = (z + counter * GOLDEN) & MASK64
+    z = (z ^ (z >> 30)) * MUL1 & MASK64
+    z = (z ^ (z >> 27)) * MUL2 & MASK64
+    z ^= z >> 31
+    return (z >> 11) * (1.0 / 9007199254740992.0)

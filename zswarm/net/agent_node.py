@@ -5,10 +5,18 @@ Obs(t) it runs its own sighting and publishes State(t); it gathers the other
 agents' states, decides and publishes Cmd(t). It writes only under
 ``zswarm/<swarm>/agent/<I>/`` (state, cmd, stats, its liveliness token).
 
+Where the others' states come from:
+* directly (default): it subscribes to every agent's state key, N - 1
+  messages a tick;
+* with ``--hub``: from the hub's one Bundle a tick (`zswarm hub`). While no
+  hub is alive (before it starts, after it dies) the agent reads directly,
+  so losing the hub slows the swarm down but does not blind it.
+Either way the agent picks its k nearest itself, from the same states.
+
 Gathering, per tick t:
 * lockstep Obs: wait for State(t) of every roster agent not known to have
-  left (liveliness), at most `Obs.wait` seconds; decide on the states of
-  tick t only (the synchronous snapshot of the simulator);
+  left (liveliness), or for Bundle(t), at most `Obs.wait` seconds; decide on
+  the states of tick t only (the synchronous snapshot of the simulator);
 * real-time Obs: wait likewise, then decide on the newest state of each
   roster agent (at most STALE_TICKS old): each acts on the newest it has.
 If Obs(t+1) arrives before the decision for t, the decision for t is skipped
@@ -18,42 +26,43 @@ If Obs(t+1) arrives before the decision for t, the decision for t is skipped
 from __future__ import annotations
 
 import argparse
-import collections
 import time
-from collections.abc import Callable
-
-import zenoh
 
 from zswarm.net import node, wire
-from zswarm.net.logic import AgentLogic
+from zswarm.net.logic import STALE_TICKS, AgentLogic, CandidateRows, StateStore
 from zswarm.params import ParamError, Params, add_param_arguments, params_from_args
-
-STALE_TICKS = 5  # real-time: older states are of agents that stopped acting
-FUTURE_TICKS = 4  # states this far ahead are kept (peers may see Obs first)
 
 
 def configure(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--id", type=int, required=True, help="this agent's id, 0 <= ID < N")
+    parser.add_argument(
+        "--hub", action="store_true",
+        help="read the others' states from the hub's bundle while a hub is alive (one machine)",
+    )  # fmt: skip
     parser.add_argument("--stats-period", type=float, default=1.0, help="seconds between counter reports")
     node.add_zenoh_arguments(parser)
     add_param_arguments(parser)
 
 
 class AgentNode:
-    def __init__(self, agent_id: int, params: Params, keys: wire.Keys) -> None:
+    def __init__(self, agent_id: int, params: Params, keys: wire.Keys, use_hub: bool = False) -> None:
         self.id = agent_id
         self.params = params
         self.keys = keys
+        self.use_hub = use_hub
+        self.hub_alive = False
         self.logic = AgentLogic(agent_id, params)
         self.drops = wire.Drops()
         self.inbox = node.Inbox()
-        self.gone: set[int] = set()  # agents whose latest liveliness event is a departure
+        self.store = StateStore(skip=agent_id)
+        self.bundle: wire.Bundle | None = None  # the newest the hub sent
         self.pending: wire.Obs | None = None
         self.deadline = 0.0
-        self.by_tick: dict[int, dict[int, wire.State]] = {}
-        self.newest: dict[int, wire.State] = {}
         self.own: wire.State | None = None
         self.cmds = 0
+
+    def reads_directly(self) -> bool:
+        return not (self.use_hub and self.hub_alive)
 
     # ---------------------------------------------------------- handlers
     def on_obs(self, key: str, raw: bytes) -> wire.State | None:
@@ -64,110 +73,70 @@ class AgentNode:
         state = self.logic.observe(obs)
         self.pending, self.own = obs, state
         self.deadline = time.monotonic() + obs.wait
-        for old in [t for t in self.by_tick if t < obs.t]:
-            del self.by_tick[old]
+        self.store.begin(obs.t)
         return state
 
     def on_state(self, key: str, raw: bytes) -> None:
         p = self.params
-        st = wire.decode_state(raw, self.keys.agent_id(key, "state"), p.arena, p.n_agents)
-        if st.id == self.id:
-            return  # its own, looped back; the local copy is authoritative
-        prev = self.newest.get(st.id)
-        if prev is None or st.t >= prev.t:
-            self.newest[st.id] = st
-        # Before its first Obs (a (re)joining agent) it cannot know the tick
-        # yet: it keeps the newest few ticks, so its first barrier has them.
-        if self.logic.t <= st.t and (self.logic.t < 0 or st.t <= self.logic.t + FUTURE_TICKS):
-            self.by_tick.setdefault(st.t, {})[st.id] = st
-            if len(self.by_tick) > FUTURE_TICKS + 1:
-                del self.by_tick[min(self.by_tick)]
+        self.store.add(wire.decode_state(raw, self.keys.agent_id(key, "state"), p.arena, p.n_agents))
 
-    def on_alive(self, key: str, present: bool) -> None:
-        i = self.keys.agent_id(key, "alive")
-        if present:
-            self.gone.discard(i)
-        else:
-            self.gone.add(i)
-            self.newest.pop(i, None)
+    def on_bundle(self, raw: bytes) -> None:
+        b = wire.decode_bundle(raw, self.params.arena, self.params.n_agents)
+        if self.bundle is None or b.t >= self.bundle.t:
+            self.bundle = b
 
     # ---------------------------------------------------------- decision
+    def bundle_of_tick(self) -> wire.Bundle | None:
+        obs, b = self.pending, self.bundle
+        assert obs is not None
+        return b if b is not None and b.t == obs.t else None
+
     def ready(self) -> bool:
         obs = self.pending
         assert obs is not None
-        have = self.by_tick.get(obs.t, {})
-        return all(i == self.id or i in have or i in self.gone for i in obs.roster)
+        return self.bundle_of_tick() is not None or self.store.missing(obs.roster) == 0
 
     def missing(self) -> int:
         obs = self.pending
         assert obs is not None
-        have = self.by_tick.get(obs.t, {})
-        return sum(1 for i in obs.roster if i != self.id and i not in have and i not in self.gone)
+        return self.store.missing(obs.roster)
+
+    def candidates(self) -> CandidateRows:
+        obs, own, b = self.pending, self.own, self.bundle
+        assert obs is not None and own is not None
+        oldest = obs.t if obs.lockstep else obs.t - STALE_TICKS
+        # Real time: without Bundle(t), the newest bundle still beats reading directly.
+        recent = not obs.lockstep and not self.reads_directly() and b is not None and b.t >= oldest
+        if b is not None and (b.t == obs.t or recent):
+            return CandidateRows.of_bundle(b, own, oldest)
+        return CandidateRows.of_states([own, *self.store.gathered(obs.roster, obs.lockstep)])
 
     def decide(self) -> wire.Cmd:
-        obs, own = self.pending, self.own
-        assert obs is not None and own is not None
-        states: dict[int, wire.State] = {self.id: own}
-        if obs.lockstep:
-            have = self.by_tick.get(obs.t, {})
-            states.update((i, have[i]) for i in obs.roster if i in have)
-        else:
-            for i in obs.roster:
-                st = self.newest.get(i)
-                if st is not None and i != self.id and st.t >= obs.t - STALE_TICKS:
-                    states[i] = st
+        assert self.pending is not None
+        rows = self.candidates()
+        t = self.pending.t
         self.pending = None
         self.cmds += 1
-        return self.logic.decide(obs.t, states)
+        return self.logic.decide(t, rows)
 
     def handle(self, item: node.Item) -> wire.State | None:
         tag, key, raw = item
         try:
             if tag == "alive":
-                self.on_alive(key, raw is not None)
-            elif raw is None:  # a wake-up: the states are in the StateBox
-                pass
+                self.store.presence(self.keys.agent_id(key, "alive"), raw is not None)
+            elif tag == "hub":
+                self.hub_alive = raw is not None
+            elif raw is None:
+                raise AssertionError(f"a departure event tagged {tag!r}")
             elif tag == "obs":
                 return self.on_obs(key, raw)
+            elif tag == "bundle":
+                self.on_bundle(raw)
             else:
                 self.on_state(key, raw)
         except wire.WireError as err:
             self.drops.add(err)
         return None
-
-
-class StateBox:
-    """Where states land from Zenoh's thread.
-
-    The main thread is woken (through the inbox) once as many states as it
-    still misses have arrived, not once per state: with N agents a tick
-    brings N states to each, and a wake per state is what limits the swarm.
-    """
-
-    NEVER = 1 << 40
-
-    def __init__(self, inbox: node.Inbox) -> None:
-        self.items: collections.deque[tuple[str, bytes]] = collections.deque()
-        self.expect = self.NEVER
-        self._wake = inbox.q.put
-
-    def callback(self) -> Callable[[zenoh.Sample], None]:
-        items, wake = self.items, self._wake
-
-        def on_state(sample: zenoh.Sample) -> None:
-            items.append((str(sample.key_expr), sample.payload.to_bytes()))
-            if len(items) >= self.expect:
-                self.expect = self.NEVER
-                wake(("wake", "", None))
-
-        return on_state
-
-    def wake_after(self, n: int) -> None:
-        # Set, then check: a state appended meanwhile is seen by one of the two.
-        self.expect = max(n, 1)
-        if len(self.items) >= self.expect:
-            self.expect = self.NEVER
-            self._wake(("wake", "", None))
 
 
 def run(args: argparse.Namespace) -> int:
@@ -177,23 +146,41 @@ def run(args: argparse.Namespace) -> int:
     if not 0.05 <= args.stats_period <= 3600:
         raise ParamError(f"--stats-period={args.stats_period} is not allowed: seconds in [0.05, 3600]")
     node.check_zenoh_arguments(args)
-    node.install_signals()
     keys = wire.Keys(args.swarm)
-    me = AgentNode(args.id, params, keys)
+    me = AgentNode(args.id, params, keys, use_hub=args.hub)
     watch = node.ParentWatch(args.exit_with_parent)
     name = f"agent {args.id}"
-    session = node.open_session(args)
+    session = node.open_session(args, name, runtime=node.ONE_THREAD_RUNTIME)
+    waker = node.Waker()
     try:
-        inbox = me.inbox
-        box = StateBox(inbox)
+        events = node.Inbox(waker)
         held: list[object] = [  # undeclared when garbage-collected: keep them
-            # Its own state is not looped back: the local copy is authoritative.
-            session.declare_subscriber(keys.all_states, box.callback(), allowed_origin=zenoh.Locality.REMOTE),
-            session.declare_subscriber(keys.obs(args.id), inbox.data("obs")),
             session.liveliness().declare_subscriber(
-                keys.all_agent_alive, inbox.liveliness("alive"), history=True
+                keys.all_agent_alive, events.liveliness("alive"), history=True
             ),
         ]
+        obs_in = node.Channel(session, keys.obs(args.id), waker, 4)
+        bundles_in = node.Channel(session, keys.hub_states, waker, 4) if args.hub else None
+        if args.hub:
+            hub_alive = events.liveliness("hub")
+            held.append(session.liveliness().declare_subscriber(keys.hub_alive, hub_alive, history=True))
+        states_in: node.Channel | None = None
+
+        def follow_hub() -> None:
+            """Read the states directly exactly while no hub is there to read."""
+            nonlocal states_in
+            if me.reads_directly() and states_in is None:
+                # Its own state loops back too; the StateStore skips it (the
+                # local copy is authoritative).
+                states_in = node.Channel(session, keys.all_states, waker, 4 * params.n_agents + 16)
+                if args.hub:
+                    node.log(name, "no hub alive: reading the other agents' states directly")
+            elif not me.reads_directly() and states_in is not None:
+                states_in.close()
+                states_in = None
+                node.log(name, "reading the hub's bundles")
+
+        follow_hub()
         pub_state = session.declare_publisher(keys.state(args.id), **node.RELIABLE)
         pub_cmd = session.declare_publisher(keys.cmd(args.id), **node.RELIABLE)
         pub_stats = session.declare_publisher(keys.stats(args.id), **node.STATS)
@@ -204,29 +191,35 @@ def run(args: argparse.Namespace) -> int:
         reported = 0
         while True:
             watch.check()
-            wait = 0.25 if me.pending is None else me.deadline - time.monotonic()
-            item = inbox.get(min(wait, 0.25))
-            while item is not None:
-                state = me.handle(item)
-                if state is not None:
-                    pub_state.put(state.encode())
-                item = inbox.get_nowait()
-            if me.pending is not None:
-                while box.items:
-                    me.handle(("state", *box.items.popleft()))
-                if me.ready() or time.monotonic() >= me.deadline:
-                    pub_cmd.put(me.decide().encode())
-                    box.expect = box.NEVER
-                else:
-                    box.wake_after(me.missing())
-            if time.monotonic() >= next_stats:
-                next_stats += args.stats_period
+            for item in events.drain():
+                me.handle(item)
+            follow_hub()
+            now = time.monotonic()
+            if now >= next_stats:
+                next_stats = now + args.stats_period
                 pub_stats.put(wire.Stats(f"agent/{args.id}", me.logic.t, me.drops.as_dict()).encode())
                 if me.drops.total() != reported:
                     reported = me.drops.total()
                     node.log(name, f"refused {reported} message(s) so far; last: {me.drops.last}")
+            # A newer Obs replaces a pending one (the world has moved on).
+            got = obs_in.poll() if me.pending is not None else obs_in.recv(min(next_stats, now + 0.25))
+            if got is not None:
+                state = me.handle(("obs", *got))
+                if state is not None:
+                    pub_state.put(state.encode())
+            if me.pending is None:
+                continue
+            if me.ready() or time.monotonic() >= me.deadline:
+                pub_cmd.put(me.decide().encode())
+                continue
+            source = bundles_in if states_in is None else states_in
+            assert source is not None
+            got = source.recv(min(me.deadline, next_stats))
+            if got is not None:
+                me.handle(("bundle" if source is bundles_in else "state", *got))
     except KeyboardInterrupt:
         return 130
     finally:
+        waker.stop()
         session.close()
         node.log(name, f"stopped after {me.cmds} command(s)")

@@ -22,16 +22,18 @@ classes (`agent_node`, `world_node`); tests drive them directly.
 
 from __future__ import annotations
 
-from collections.abc import Mapping, Sequence
-from dataclasses import replace
+import bisect
+from collections.abc import Iterable, Mapping, Sequence
+from dataclasses import dataclass, replace
 
 import numpy as np
 
 from zswarm.core import agents as rules
-from zswarm.core.state import NONE, Agents, initial_world
+from zswarm.core import one_agent as one
+from zswarm.core.state import NONE, initial_world
 from zswarm.core.step import StepFacts, Tally
 from zswarm.core.targets import contact_d2, coverage, move_targets, visible_targets
-from zswarm.net.wire import Cmd, Obs, State
+from zswarm.net.wire import Bundle, Cmd, Obs, State
 from zswarm.params import Params
 
 # The world clips only clearly excessive speeds: rescaling a velocity the
@@ -39,69 +41,139 @@ from zswarm.params import Params
 # simulator is exact.
 SPEED_TOLERANCE = 1e-9
 
+STALE_TICKS = 5  # real-time: older states are of agents that stopped acting
+FUTURE_TICKS = 4  # states this far ahead are kept (peers may see Obs first)
+
 
 class AgentLogic:
-    """One agent's memory and its half of the step."""
+    """One agent's memory and its half of the step.
+
+    It steps its single row with `zswarm.core.one_agent` (plain floats,
+    bit-identical to the array rules, ~15x faster on one row than numpy).
+    """
 
     def __init__(self, agent_id: int, params: Params) -> None:
         self.id = agent_id
         self.params = params
-        self.mem: Agents | None = None
+        self.mem: one.Row | None = None
         self.t = -1
 
-    def fresh(self, x: tuple[float, float]) -> Agents:
+    def fresh(self, x: tuple[float, float]) -> one.Row:
         """The initial memory (as `initial_agents` gives it) at pose x."""
-        none = np.full(1, NONE, dtype=np.int64)
-        return Agents(
-            ids=np.array([self.id], dtype=np.int64),
-            x=np.array([x], dtype=np.float64),
-            v=np.zeros((1, 2)),
-            a_r=np.full(1, self.params.a_r_min),
-            p_self=np.zeros((1, 2)),
-            t_self=none,
-            p_att=np.zeros((1, 2)),
-            t_att=none.copy(),
-            tracking=np.zeros(1, dtype=np.bool_),
-        )
+        return one.Row(
+            id=self.id, x=x, v=(0.0, 0.0), a_r=self.params.a_r_min, p_self=(0.0, 0.0), t_self=NONE,
+            p_att=(0.0, 0.0), t_att=NONE, tracking=False,
+        )  # fmt: skip
 
     def observe(self, obs: Obs) -> State:
         """Step 3 on the world's observation; returns what to publish."""
         p, t = self.params, obs.t
-        if self.mem is None or obs.joined:
-            self.mem = self.fresh(obs.x)
-        mem = self.mem
-        x = np.array([obs.x], dtype=np.float64)
-        seen = np.array([(a, b) for _, a, b in sorted(obs.targets)], dtype=np.float64).reshape(-1, 2)
-        p_self, t_self = rules.sight(x, mem.p_self, mem.t_self, seen, t, p)
-        share_p, share_t = rules.shared_memory(p_self, t_self, mem.p_att, mem.t_att, t, p)
-        self.mem = replace(mem, x=x, p_self=p_self, t_self=t_self)
+        mem = self.fresh(obs.x) if self.mem is None or obs.joined else replace(self.mem, x=obs.x)
+        mem = one.sight_one(mem, [(a, b) for _, a, b in sorted(obs.targets)], t, p)
+        share_p, share_t = one.shared_memory_one(mem, t, p)
+        self.mem = mem
         self.t = t
         return State(
-            t=t,
-            id=self.id,
-            x=obs.x,
-            a_r=float(mem.a_r[0]),
-            s=bool(mem.tracking[0]),
-            own=(float(p_self[0, 0]), float(p_self[0, 1]), int(t_self[0])),
-            offer=(float(share_p[0, 0]), float(share_p[0, 1]), int(share_t[0])),
+            t=t, id=self.id, x=obs.x, a_r=mem.a_r, s=mem.tracking,
+            own=(mem.p_self[0], mem.p_self[1], mem.t_self), offer=(share_p[0], share_p[1], share_t),
+        )  # fmt: skip
+
+    def decide(self, t: int, cands: CandidateRows) -> Cmd:
+        """Steps 4 to 8 from the candidates' rows (this agent's included)."""
+        assert self.mem is not None and t == self.t, "decide() follows observe() of the same tick"
+        reported = self.mem.tracking
+        self.mem = one.decide_one(self.mem, cands.ids, cands.x, cands.share_p, cands.share_t, t, self.params)
+        return Cmd(t=t, id=self.id, v=self.mem.v, s=reported)
+
+
+@dataclass(slots=True)
+class CandidateRows:
+    """The rows an agent picks its neighbours from, as plain lists sorted by id.
+
+    Lists, not arrays: one agent's step runs on Python floats, and filling
+    lists from States or from a Bundle's `tolist()` costs least.
+    """
+
+    ids: list[int]
+    x: list[list[float]]
+    share_p: list[list[float]]
+    share_t: list[int]
+
+    @classmethod
+    def of_states(cls, states: Iterable[State]) -> CandidateRows:
+        rows = sorted(states, key=lambda st: st.id)
+        return cls(
+            ids=[st.id for st in rows],
+            x=[[st.x[0], st.x[1]] for st in rows],
+            share_p=[[st.offer[0], st.offer[1]] for st in rows],
+            share_t=[st.offer[2] for st in rows],
         )
 
-    def decide(self, t: int, states: Mapping[int, State]) -> Cmd:
-        """Steps 4 to 8 from the candidates' states (this agent's included)."""
-        assert self.mem is not None and t == self.t, "decide() follows observe() of the same tick"
-        order = sorted(states)
-        rows = [states[i] for i in order]
-        # One array call per field: filling rows one by one cost more than the
-        # decision itself at N = 50.
-        x = np.array([st.x for st in rows], dtype=np.float64).reshape(-1, 2)
-        offer = [st.offer for st in rows]
-        share_p = np.array([(o[0], o[1]) for o in offer], dtype=np.float64).reshape(-1, 2)
-        share_t = np.array([o[2] for o in offer], dtype=np.int64)
-        cands = rules.Candidates(ids=np.array(order, dtype=np.int64), x=x, share_p=share_p, share_t=share_t)
-        reported = bool(self.mem.tracking[0])
-        self.mem = rules.decide(self.mem, cands, t, self.params)
-        v = self.mem.v[0]
-        return Cmd(t=t, id=self.id, v=(float(v[0]), float(v[1])), s=reported)
+    @classmethod
+    def of_bundle(cls, bundle: Bundle, own: State, oldest: int) -> CandidateRows:
+        """The bundle's rows of tick `oldest` or newer, with `own` in place of its own row."""
+        keep = (bundle.ids != own.id) & (bundle.ticks >= oldest)
+        ids: list[int] = bundle.ids[keep].tolist()
+        out = cls(ids, bundle.x[keep].tolist(), bundle.offer_p[keep].tolist(), bundle.offer_t[keep].tolist())
+        q = bisect.bisect_left(ids, own.id)
+        out.ids.insert(q, own.id)
+        out.x.insert(q, [own.x[0], own.x[1]])
+        out.share_p.insert(q, [own.offer[0], own.offer[1]])
+        out.share_t.insert(q, own.offer[2])
+        return out
+
+
+class StateStore:
+    """The States of recent ticks, as an agent reading directly or the hub gathers them.
+
+    `by_tick` holds the states of the current tick and of a few ahead (a peer
+    may see Obs(t) and publish State(t) before this process knows tick t);
+    `newest` holds each agent's newest state, for the real-time clock.
+    """
+
+    def __init__(self, skip: int | None = None) -> None:
+        self.skip = skip  # an agent's own id: its local copy is authoritative
+        self.t = -1  # the tick being gathered (-1: none known yet)
+        self.by_tick: dict[int, dict[int, State]] = {}
+        self.newest: dict[int, State] = {}
+        self.gone: set[int] = set()  # agents whose latest liveliness event is a departure
+
+    def add(self, st: State) -> None:
+        if st.id == self.skip:
+            return
+        prev = self.newest.get(st.id)
+        if prev is None or st.t >= prev.t:
+            self.newest[st.id] = st
+        if self.t <= st.t and (self.t < 0 or st.t <= self.t + FUTURE_TICKS):
+            self.by_tick.setdefault(st.t, {})[st.id] = st
+            if len(self.by_tick) > FUTURE_TICKS + 1:
+                del self.by_tick[min(self.by_tick)]
+
+    def begin(self, t: int) -> None:
+        """Gather for tick t from now on; forget older ticks."""
+        self.t = t
+        for old in [u for u in self.by_tick if u < t]:
+            del self.by_tick[old]
+
+    def presence(self, i: int, present: bool) -> None:
+        if present:
+            self.gone.discard(i)
+        else:
+            self.gone.add(i)
+            self.newest.pop(i, None)
+
+    def missing(self, roster: Iterable[int]) -> int:
+        """Roster agents (not known to have left) whose state of tick t is not here."""
+        have = self.by_tick.get(self.t, {})
+        return sum(1 for i in roster if i != self.skip and i not in have and i not in self.gone)
+
+    def gathered(self, roster: Iterable[int], lockstep: bool) -> list[State]:
+        """Lockstep: the roster's states of tick t. Real time: the newest of each, if recent."""
+        if lockstep:
+            have = self.by_tick.get(self.t, {})
+            return [have[i] for i in roster if i in have]
+        oldest = self.t - STALE_TICKS
+        return [st for i in roster if (st := self.newest.get(i)) is not None and st.t >= oldest]
 
 
 class WorldLogic:

@@ -9,8 +9,8 @@ tick logged up to its end. Records:
   target), running ``xi`` and ``theta``, ``alive`` (agents in the tick's
   roster), ``engaged``, ``duration_ms``, ``late`` (ids whose command was
   missing when the tick closed), ``mode``, ``dropped`` (refused messages:
-  {"world": {...}, "agents": {...}, "monitor": {...}} by reason, only when
-  any), and with ``--positions`` the ``ids`` and poses ``x``;
+  {"world": {...}, "agents": {...}, "hub": {...}, "monitor": {...}} by
+  reason, only when any), and with ``--positions`` the ``ids`` and poses ``x``;
 * ``{"event": "end", "ticks", "xi", "theta", "late_ticks", "late_pct"}``
   after the world's final tick; the monitor then exits.
 
@@ -48,6 +48,7 @@ class Monitor:
         self.positions = positions
         self.drops = wire.Drops()
         self.agent_drops: dict[str, dict[str, int]] = {}
+        self.hub_drops: dict[str, int] = {}
         self.world_drops: dict[str, int] = {}
         self.late_ticks = 0
         self.ticks = 0
@@ -61,7 +62,8 @@ class Monitor:
         agents: Counter[str] = Counter()
         for counts in self.agent_drops.values():
             agents.update(counts)
-        out = {"world": self.world_drops, "agents": dict(agents), "monitor": self.drops.as_dict()}
+        out = {"world": self.world_drops, "agents": dict(agents), "hub": self.hub_drops,
+               "monitor": self.drops.as_dict()}  # fmt: skip
         return {k: v for k, v in out.items() if v}
 
     def on_tick(self, raw: bytes) -> bool:
@@ -108,7 +110,10 @@ class Monitor:
 
     def on_stats(self, key: str, raw: bytes) -> None:
         stats = wire.decode_stats(raw, self.keys.stats_source(key))
-        self.agent_drops[stats.source] = stats.dropped
+        if stats.source == "hub":
+            self.hub_drops = stats.dropped
+        else:
+            self.agent_drops[stats.source] = stats.dropped
 
     def status(self) -> str:
         r = self.last
@@ -124,13 +129,12 @@ class Monitor:
 def run(args: argparse.Namespace) -> int:
     params = params_from_args(args)
     node.check_zenoh_arguments(args)
-    node.install_signals()
     keys = wire.Keys(args.swarm)
     watch = node.ParentWatch(args.exit_with_parent)
     path = Path(args.log)
     path.parent.mkdir(parents=True, exist_ok=True)
     tty = sys.stdout.isatty()
-    session = node.open_session(args)
+    session = node.open_session(args, "monitor")
     try:
         with path.open("a", encoding="utf-8") as out:
             mon = Monitor(params, keys, out, args.positions)
@@ -138,6 +142,7 @@ def run(args: argparse.Namespace) -> int:
             held: list[object] = [  # undeclared when garbage-collected: keep them
                 session.declare_subscriber(keys.tick, inbox.data("tick")),
                 session.declare_subscriber(keys.all_agent_stats, inbox.data("stats")),
+                session.declare_subscriber(keys.hub_stats, inbox.data("stats")),
                 session.liveliness().declare_token(keys.monitor_alive),
             ]
             mon.write(

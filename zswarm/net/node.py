@@ -7,18 +7,22 @@ messages (`wire`) or of the strategy (`logic`).
 
 Lifecycle rules learnt the hard way (see ZENOH-NOTES.md): a process must
 close its session in `finally`, SIGTERM must become SystemExit so that the
-`finally` runs, and Zenoh callbacks must be tiny, so they only put the raw
-sample into one `queue.SimpleQueue` that the main thread drains.
+`finally` runs, and Zenoh callbacks must be tiny. Per-tick messages are read
+by the main thread from `Channel`s (cheapest per message); occasional events
+(liveliness, counters) come through callbacks into an `Inbox`.
 """
 
 from __future__ import annotations
 
 import argparse
+import contextlib
 import json
+import math
 import os
 import queue
 import signal
 import sys
+import threading
 import time
 from collections.abc import Callable
 from pathlib import Path
@@ -135,10 +139,39 @@ def zenoh_config(args: argparse.Namespace, mode: str | None = None) -> zenoh.Con
     return conf
 
 
-def open_session(args: argparse.Namespace, mode: str | None = None) -> zenoh.Session:
+# Zenoh's worker pools for a process whose main thread does the work: every
+# pool hands over to one worker thread. Fewer threads per message means fewer
+# context switches, which dominate when dozens of agents share two cores
+# (measured: about 10 % less CPU per agent tick at N = 50). A ZENOH_RUNTIME
+# set by the user wins.
+ONE_THREAD_RUNTIME = (
+    "(rx: (handover: app), tx: (handover: app), acc: (handover: app), net: (handover: app),"
+    " app: (worker_threads: 1))"
+)
+
+
+def open_session(
+    args: argparse.Namespace, name: str, mode: str | None = None, runtime: str | None = None
+) -> zenoh.Session:
+    """Open the process's session, then install the signal handlers.
+
+    Until the session is open, SIGINT and SIGTERM keep their default action:
+    `zenoh.open` can block (no router yet, or refused credentials while it
+    retries) and Python handlers cannot run inside it, so a process waiting
+    for its router must still die on a plain `kill` (nothing needs closing).
+    """
     if os.environ.get("ZENOH_RUNTIME") == "":
         os.environ.pop("ZENOH_RUNTIME")  # an empty value makes zenoh.open panic
-    return zenoh.open(zenoh_config(args, mode))
+    if runtime is not None:
+        os.environ.setdefault("ZENOH_RUNTIME", runtime)
+    conf = zenoh_config(args, mode)
+    for sig in (signal.SIGINT, signal.SIGTERM, signal.SIGHUP):
+        signal.signal(sig, signal.SIG_DFL)
+    if (mode or getattr(args, "mode", "client")) != "router":
+        log(name, f"connecting to {', '.join(args.connect or [DEFAULT_ENDPOINT])}")
+    session = zenoh.open(conf)
+    install_signals()
+    return session
 
 
 def _terminate(signum: int, frame: object) -> None:
@@ -178,31 +211,36 @@ Item = tuple[str, str, bytes | None]  # (what, key, payload or None for a depart
 
 
 class Inbox:
-    """One queue for every subscription of a process, drained by its main thread.
+    """A queue for a process's occasional events (liveliness, counters).
 
     Zenoh runs callbacks on its own thread and a slow one starves the others,
-    so a callback only enqueues (tag, key, bytes); decoding happens in `get`'s
-    caller. Liveliness events arrive as (tag, key, b"") for an appearance and
-    (tag, key, None) for a departure.
+    so a callback only enqueues (tag, key, bytes) and, given a `Waker`, pokes
+    the main thread out of whatever `Channel` it waits on; decoding happens
+    in the main thread. Liveliness events arrive as (tag, key, b"") for an
+    appearance and (tag, key, None) for a departure. Per-tick traffic goes
+    through `Channel`s instead (see there why).
     """
 
-    def __init__(self) -> None:
+    def __init__(self, waker: Waker | None = None) -> None:
         self.q: queue.SimpleQueue[Item] = queue.SimpleQueue()
+        self._poke = waker.poke if waker is not None else (lambda: None)
 
     def data(self, tag: str) -> Callable[[zenoh.Sample], None]:
-        put = self.q.put
+        put, poke = self.q.put, self._poke
 
         def on_sample(sample: zenoh.Sample) -> None:
             put((tag, str(sample.key_expr), sample.payload.to_bytes()))
+            poke()
 
         return on_sample
 
     def liveliness(self, tag: str) -> Callable[[zenoh.Sample], None]:
-        put = self.q.put
+        put, poke = self.q.put, self._poke
         delete = zenoh.SampleKind.DELETE
 
         def on_token(sample: zenoh.Sample) -> None:
             put((tag, str(sample.key_expr), None if sample.kind == delete else b""))
+            poke()
 
         return on_token
 
@@ -217,6 +255,138 @@ class Inbox:
             return self.q.get_nowait()
         except queue.Empty:
             return None
+
+    def drain(self) -> list[Item]:
+        out = []
+        while (item := self.get_nowait()) is not None:
+            out.append(item)
+        return out
+
+
+class Waker:
+    """Wakes the main thread out of `Channel.recv` at a deadline, or at once.
+
+    A channel's blocking `recv()` has no timeout (zenoh-python only checks
+    signals every 100 ms inside it), so a deadline needs a sample: this
+    thread puts one, session-local (it never leaves the process), on the key
+    of the channel being waited on. Arming costs two uncontended lock
+    operations; the thread is only notified when a deadline comes earlier
+    than the one it already sleeps towards, so at high tick rates (deadlines
+    that keep moving later) it wakes a few times a second, not per tick.
+    """
+
+    def __init__(self) -> None:
+        self._cond = threading.Condition()
+        self._armed: Channel | None = None
+        self._deadline = math.inf
+        self._target = -math.inf  # when the thread wakes next (-inf: it is running)
+        self._poked = False
+        self._stopped = False
+        self._thread = threading.Thread(target=self._run, name="zswarm-waker", daemon=True)
+        self._thread.start()
+
+    def arm(self, ch: Channel, deadline: float) -> bool:
+        """Before blocking in `ch`; False if a poke is pending (do not block)."""
+        with self._cond:
+            if self._poked:
+                self._poked = False
+                return False
+            self._armed, self._deadline = ch, deadline
+            if deadline < self._target:
+                self._cond.notify()
+        return True
+
+    def disarm(self) -> None:
+        with self._cond:
+            self._armed, self._deadline = None, math.inf
+
+    def poke(self) -> None:
+        """From any thread: have the main thread look at its events now."""
+        with self._cond:
+            ch, self._armed = self._armed, None
+            if ch is None:
+                self._poked = True
+                return
+        ch.wake()
+
+    def stop(self) -> None:
+        with self._cond:
+            self._stopped = True
+            self._cond.notify()
+        self._thread.join(1.0)
+
+    def _run(self) -> None:
+        while True:
+            with self._cond:
+                if self._stopped:
+                    return
+                now = time.monotonic()
+                ch = None
+                if self._armed is not None and now >= self._deadline:
+                    ch, self._armed, self._deadline = self._armed, None, math.inf
+                else:
+                    self._target = min(self._deadline, now + 1.0)
+                    self._cond.wait(self._target - now)
+                    self._target = -math.inf
+            if ch is not None:
+                with contextlib.suppress(Exception):  # a session closing under it
+                    ch.wake()
+
+
+class Channel:
+    """A subscription read on the main thread, with a deadline.
+
+    Why not a callback: a callback runs Python on a Zenoh thread, and that
+    plus the hand-over to the main thread cost about 2-3x more per message
+    than the main thread taking the sample from a channel itself (measured
+    140-160 against 45-75 microseconds per message received and answered).
+    A ring buffer keeps the newest `capacity` samples, so a flood or a frozen
+    reader can never block Zenoh's threads.
+    """
+
+    def __init__(self, session: zenoh.Session, key_expr: str, waker: Waker, capacity: int,
+                 **subscriber: Any) -> None:  # fmt: skip
+        if subscriber.get("allowed_origin") == zenoh.Locality.REMOTE:
+            raise ValueError("a Channel's wake-ups are session-local: it cannot take remote samples only")
+        self.sub = session.declare_subscriber(key_expr, zenoh.handlers.RingChannel(capacity), **subscriber)
+        # A key the expression matches, where only this process's wake-ups go.
+        self._wake = session.declare_publisher(
+            key_expr.replace("*", "_wake"), allowed_destination=zenoh.Locality.SESSION_LOCAL
+        )
+        self._token = os.urandom(16)  # no remote sample can look like a wake-up
+        self._waker = waker
+
+    def wake(self) -> None:
+        self._wake.put(self._token)
+
+    def _unpack(self, sample: zenoh.Sample) -> tuple[str, bytes] | None:
+        raw = sample.payload.to_bytes()
+        return None if raw == self._token else (str(sample.key_expr), raw)
+
+    def poll(self) -> tuple[str, bytes] | None:
+        """A waiting sample, if any, without blocking."""
+        while (sample := self.sub.try_recv()) is not None:
+            got = self._unpack(sample)
+            if got is not None:
+                return got
+        return None
+
+    def recv(self, until: float) -> tuple[str, bytes] | None:
+        """The next (key, payload); None at `until` or when woken (look at your events)."""
+        sample = self.sub.try_recv()
+        if sample is None:
+            if time.monotonic() >= until or not self._waker.arm(self, until):
+                return None
+            try:
+                sample = self.sub.recv()
+            finally:
+                self._waker.disarm()
+        return self._unpack(sample)
+
+    def close(self) -> None:
+        """Main thread only, never while it is in `recv` (ZENOH-NOTES)."""
+        self.sub.undeclare()
+        self._wake.undeclare()
 
 
 def log(name: str, text: str) -> None:

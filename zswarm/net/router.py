@@ -20,10 +20,9 @@ def configure(parser: argparse.ArgumentParser) -> None:
 
 def run(args: argparse.Namespace) -> int:
     node.check_zenoh_arguments(args)
-    node.install_signals()
     keys = wire.Keys(args.swarm)
     watch = node.ParentWatch(args.exit_with_parent)
-    session = node.open_session(args, mode="router")
+    session = node.open_session(args, "router", mode="router")
     try:
         _token = session.liveliness().declare_token(keys.router_alive)
         listen = args.listen or [node.DEFAULT_ENDPOINT]

@@ -1,8 +1,9 @@
 """`zswarm up`: a whole distributed swarm on this machine, with one command.
 
 This module owns the orchestration: it resolves and validates the parameters,
-makes a run directory, starts a router (unless `--connect` names one), the
-monitor, the world and N agent processes as separate OS processes, waits for
+makes a run directory, starts a router (unless `--connect` names one), a hub
+(unless `--no-hub`), the monitor, the world and N agent processes (reading
+states through the hub) as separate OS processes, waits for
 the run to end and stops every process it started, by pid, within 2 s
 (SIGTERM, then SIGKILL). Ctrl-C and SIGTERM do the same at any time.
 
@@ -49,6 +50,10 @@ def configure(parser: argparse.ArgumentParser) -> None:
     mode.add_argument("--rate", type=float, metavar="HZ", help="real-time at a fixed tick rate")
     run.add_argument("--deadline", type=float, default=1.0, help="lockstep: seconds per tick at most")
     run.add_argument("--pace", type=float, metavar="HZ", help="lockstep: cap the tick rate")
+    run.add_argument(
+        "--no-hub", action="store_true",
+        help="agents read each other's states directly (N^2 messages a tick) instead of through a hub",
+    )  # fmt: skip
     run.add_argument("--run-dir", metavar="DIR", help="where config and logs go (default runs/<timestamp>)")
     run.add_argument("--positions", action="store_true", help="log every agent's pose each tick")
     run.add_argument("--quiet", action="store_true", help="no live status line")
@@ -127,12 +132,13 @@ class Children:
                 p.stdout.close()
 
 
-def wait_ready(proc: subprocess.Popen[bytes], timeout: float) -> str:
+def wait_ready(proc: subprocess.Popen[bytes], name: str, timeout: float) -> str:
+    """The "ready ..." line a router or hub prints once it serves."""
     assert proc.stdout is not None
     ready, _, _ = select.select([proc.stdout], [], [], timeout)
     line = proc.stdout.readline().decode(errors="replace").strip() if ready else ""
     if not line.startswith("ready"):
-        raise RuntimeError(f"the router did not start (got {line!r}); see its log")
+        raise RuntimeError(f"the {name} did not start (got {line!r}); see {name}.log")
     return line
 
 
@@ -183,7 +189,7 @@ def run(args: argparse.Namespace) -> int:
             endpoint = args.listen or f"tcp/127.0.0.1:{free_loopback_port()}"
             argv = ["router", "--listen", endpoint, "--swarm", args.swarm, "--lease-ms", str(args.lease_ms)]
             router = kids.start("router", argv, stdout=subprocess.PIPE)
-            wait_ready(router, 15.0)
+            wait_ready(router, "router", 15.0)
         say(f"router {endpoint}; run directory {run_dir}")
         common = ["--swarm", args.swarm, "--connect", endpoint, "--lease-ms", str(args.lease_ms),
                   "--config", str(config)]  # fmt: skip
@@ -196,13 +202,19 @@ def run(args: argparse.Namespace) -> int:
         clock = ["--rate", str(args.rate)] if args.rate else ["--lockstep", "--deadline", str(args.deadline)]
         if args.pace and not args.rate:
             clock += ["--pace", str(args.pace)]
+        agent_flags = []
+        if not args.no_hub:
+            # Before the agents: they then read the bundles from their first tick.
+            hub = kids.start("hub", ["hub", *common], stdout=subprocess.PIPE)
+            wait_ready(hub, "hub", 30.0)
+            agent_flags.append("--hub")
         world = kids.start(
             "world",
             ["world", *clock, "--wait-monitor", "--summary", str(summary_path),
              "--start-timeout", str(args.start_timeout), *common],
         )  # fmt: skip
         for i in range(params.n_agents):
-            kids.start(f"agent{i}", ["agent", "--id", str(i), *common])
+            kids.start(f"agent{i}", ["agent", "--id", str(i), *agent_flags, *common])
         kids.record()
         mode = f"real-time at {args.rate} Hz" if args.rate else "lockstep"
         say(f"started world, monitor and {params.n_agents} agents ({mode}, {params.steps} ticks)")

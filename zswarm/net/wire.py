@@ -14,10 +14,18 @@ an agent id in canonical decimal, 0 <= id < N)::
     zswarm/<swarm>/agent/<id>/stats   agent -> monitor  Stats, about 1 Hz
     zswarm/<swarm>/agent/<id>/alive   agent's liveliness token
     zswarm/<swarm>/world/obs/<id>     world -> agent    Obs, every tick
+    zswarm/<swarm>/world/roster       world -> hub      Roster, every tick
     zswarm/<swarm>/world/tick         world -> monitor  Tick, every tick
     zswarm/<swarm>/world/alive        world's liveliness token
+    zswarm/<swarm>/hub/states         hub -> agents     Bundle, every tick
+    zswarm/<swarm>/hub/stats          hub -> monitor    Stats, about 1 Hz
+    zswarm/<swarm>/hub/alive          hub's liveliness token
     zswarm/<swarm>/monitor/alive      monitor's liveliness token
     zswarm/<swarm>/router/alive       router's liveliness token
+
+The hub (optional, `zswarm hub`) republishes each tick's states as one
+Bundle, so that an agent receives one message a tick instead of N - 1; it
+writes only under ``zswarm/<swarm>/hub/``.
 
 An agent writes (puts and tokens) only under ``zswarm/<swarm>/agent/<id>/``,
 so an access-control rule per agent can confine it to that prefix.
@@ -33,17 +41,20 @@ from __future__ import annotations
 
 import math
 import re
+import struct
 from collections import Counter
 from dataclasses import dataclass
 from typing import Any
 
 import msgpack
+import numpy as np
+from numpy.typing import NDArray
 
 VERSION = 1
 
 # Message kinds: the second array element, so a message published on the
 # wrong key (a State on a cmd key) is refused, not misread.
-OBS, STATE, CMD, TICK, STATS = 1, 2, 3, 4, 5
+OBS, STATE, CMD, TICK, STATS, ROSTER, BUNDLE = 1, 2, 3, 4, 5, 6, 7
 
 # No honest message comes near this (a Tick of 1000 agents is ~40 KB); the
 # limit stops a foreign publisher from making a process unpack megabytes.
@@ -86,7 +97,11 @@ class Keys:
         self.all_agent_stats = f"{self.root}/agent/*/stats"
         self.all_alive = f"{self.root}/**/alive"
         self.tick = f"{self.root}/world/tick"
+        self.roster = f"{self.root}/world/roster"
         self.world_alive = f"{self.root}/world/alive"
+        self.hub_states = f"{self.root}/hub/states"
+        self.hub_stats = f"{self.root}/hub/stats"
+        self.hub_alive = f"{self.root}/hub/alive"
         self.monitor_alive = f"{self.root}/monitor/alive"
         self.router_alive = f"{self.root}/router/alive"
         self._agent = f"{self.root}/agent/"
@@ -132,8 +147,8 @@ class Keys:
         return _parse_id(key[len(self._obs) :], key)
 
     def stats_source(self, key: str) -> str:
-        """'agent/<id>' for an agent's stats key."""
-        return f"agent/{self.agent_id(key, 'stats')}"
+        """'agent/<id>' for an agent's stats key, 'hub' for the hub's."""
+        return "hub" if key == self.hub_stats else f"agent/{self.agent_id(key, 'stats')}"
 
 
 def _parse_id(text: str, key: str) -> int:
@@ -484,3 +499,130 @@ def decode_stats(raw: bytes, key_source: str) -> Stats:
         raise WireError("id", f"Stats from {m[2]!r} on the key of {key_source!r}")
     t = _int(m[3], "t")
     return Stats(key_source, t, _counters(m[4]))
+
+
+@dataclass(frozen=True, slots=True)
+class Roster:
+    """The world's opening of tick t, for the hub: whose states to gather.
+
+    ids: the agents sent Obs(t); lockstep and wait: as in their Obs.
+    """
+
+    t: int
+    ids: tuple[int, ...]
+    lockstep: bool
+    wait: float
+
+    def encode(self) -> bytes:
+        return _pack([VERSION, ROSTER, self.t, list(self.ids), self.lockstep, self.wait])
+
+
+def decode_roster(raw: bytes, n_agents: int) -> Roster:
+    m = _unpack(raw, ROSTER, 4, "Roster")
+    t = _tick(m[2])
+    ids = _ids(m[3], n_agents, "roster")
+    wait = _num(m[5], "wait")
+    if not 0.0 <= wait <= 60.0:
+        raise WireError("time", f"wait={wait} is not in [0, 60] s")
+    return Roster(t, ids, _bool(m[4], "lockstep"), wait)
+
+
+# A Bundle's columns: int64 (id, tick, own stamp, offer stamp) and float64
+# (x0, x1, a_r, own p0, own p1, offer p0, offer p1) per row, little-endian.
+_BUNDLE_INTS, _BUNDLE_FLOATS = 4, 7
+_INTS_ROW, _FLOATS_ROW = struct.Struct("<4q"), struct.Struct("<7d")
+
+
+@dataclass(frozen=True, slots=True)
+class Bundle:
+    """The hub's republication, at tick t, of the states it gathered.
+
+    One row per agent, ascending ids, each the fields of that agent's State
+    (`ticks` holds each State's own t: t itself in lockstep, the newest one
+    in real time). Columns are numpy arrays: an agent takes the whole bundle
+    in a few array operations instead of decoding N messages.
+    """
+
+    t: int
+    ids: NDArray[np.int64]
+    ticks: NDArray[np.int64]
+    x: NDArray[np.float64]  # (n, 2)
+    a_r: NDArray[np.float64]
+    s: NDArray[np.bool_]
+    own_p: NDArray[np.float64]  # (n, 2)
+    own_t: NDArray[np.int64]
+    offer_p: NDArray[np.float64]  # (n, 2)
+    offer_t: NDArray[np.int64]
+
+    @classmethod
+    def of(cls, t: int, states: list[State]) -> Bundle:
+        """The bundle of these (already validated) states, sorted by id."""
+        rows = sorted(states, key=lambda st: st.id)
+        # Packed row by row, then viewed as arrays: np.array on a list of
+        # tuples cost ten times as much, once per tick in the hub.
+        ib = b"".join([_INTS_ROW.pack(st.id, st.t, st.own[2], st.offer[2]) for st in rows])
+        fb = b"".join([_FLOATS_ROW.pack(*st.x, st.a_r, *st.own[:2], *st.offer[:2]) for st in rows])
+        ints = np.frombuffer(ib, dtype="<i8").reshape(-1, _BUNDLE_INTS).astype(np.int64)
+        floats = np.frombuffer(fb, dtype="<f8").reshape(-1, _BUNDLE_FLOATS).astype(np.float64)
+        s = np.array([st.s for st in rows], dtype=np.bool_)
+        return cls._of_columns(t, ints, floats, s)
+
+    @classmethod
+    def _of_columns(cls, t: int, ints: NDArray[np.int64], floats: NDArray[np.float64],
+                    s: NDArray[np.bool_]) -> Bundle:  # fmt: skip
+        return cls(t, ints[:, 0], ints[:, 1], floats[:, 0:2], floats[:, 2], s,
+                   floats[:, 3:5], ints[:, 2], floats[:, 5:7], ints[:, 3])  # fmt: skip
+
+    def __len__(self) -> int:
+        return len(self.ids)
+
+    def encode(self) -> bytes:
+        ints = np.stack([self.ids, self.ticks, self.own_t, self.offer_t], axis=1).astype("<i8")
+        floats = np.concatenate([self.x, self.a_r[:, None], self.own_p, self.offer_p], axis=1).astype("<f8")
+        return _pack(
+            [VERSION, BUNDLE, self.t, len(self.ids), ints.tobytes(), floats.tobytes(),
+             self.s.astype(np.uint8).tobytes()]
+        )  # fmt: skip
+
+
+def _memory_ok(p: NDArray[np.float64], stamp: NDArray[np.int64], ticks: NDArray[np.int64],
+               arena: float) -> tuple[bool, bool]:  # fmt: skip
+    """(stamps empty or in [0, own tick], points of non-empty slots inside the arena)."""
+    empty = stamp == NONE_STAMP
+    times = bool(np.all(empty | ((stamp >= 0) & (stamp <= ticks))))
+    inside = bool(np.all(empty | np.all((p >= 0.0) & (p <= arena), axis=1)))
+    return times, inside
+
+
+def decode_bundle(raw: bytes, arena: float, n_agents: int) -> Bundle:
+    """A Bundle, refused whole if any row is wrong (the hub checked each State)."""
+    m = _unpack(raw, BUNDLE, 5, "Bundle")
+    t = _tick(m[2])
+    n = _int(m[3], "rows")
+    if not 0 <= n <= n_agents:
+        raise WireError("shape", f"Bundle of {n} rows for at most N = {n_agents} agents")
+    ib, fb, sb = m[4], m[5], m[6]
+    sizes = (8 * _BUNDLE_INTS * n, 8 * _BUNDLE_FLOATS * n, n)
+    if not all(type(c) is bytes and len(c) == size for c, size in zip((ib, fb, sb), sizes, strict=True)):
+        raise WireError("shape", f"Bundle columns are not {n} rows of the documented layout")
+    ints = np.frombuffer(ib, dtype="<i8").reshape(n, _BUNDLE_INTS).astype(np.int64)
+    floats = np.frombuffer(fb, dtype="<f8").reshape(n, _BUNDLE_FLOATS).astype(np.float64)
+    s8 = np.frombuffer(sb, dtype=np.uint8)
+    if np.any(s8 > 1):
+        raise WireError("shape", "Bundle tracking flags are not 0 or 1")
+    b = Bundle._of_columns(t, ints, floats, s8.astype(np.bool_))
+    if n and (b.ids[0] < 0 or b.ids[-1] >= n_agents or np.any(np.diff(b.ids) <= 0)):
+        raise WireError("id", f"Bundle ids are not ascending ids in [0, {n_agents})")
+    if np.any((b.ticks < 0) | (b.ticks > t)):
+        raise WireError("time", f"a Bundle row's tick is not in [0, t={t}]")
+    if not np.all(np.isfinite(floats)):
+        raise WireError("nonfinite", "a Bundle number is NaN or infinite")
+    if np.any((b.x < 0.0) | (b.x > arena)):
+        raise WireError("arena", f"a Bundle pose is outside the arena [0, {arena}]^2")
+    for p, stamp, what in ((b.own_p, b.own_t, "own sighting"), (b.offer_p, b.offer_t, "shared memory")):
+        times, inside = _memory_ok(p, stamp, b.ticks, arena)
+        if not times:
+            raise WireError("time", f"a Bundle {what} stamp is neither empty nor a tick in [0, its t]")
+        if not inside:
+            raise WireError("arena", f"a Bundle {what} is outside the arena [0, {arena}]^2")
+    return b

@@ -87,7 +87,9 @@ class WorldNode:
         self.keys = keys
         self.session = session
         self.logic = WorldLogic(params)
-        self.inbox = node.Inbox()
+        self.waker = node.Waker()
+        self.inbox = node.Inbox(self.waker)
+        self.cmds_in = node.Channel(session, keys.all_cmds, self.waker, 4 * params.n_agents + 16)
         self.drops = wire.Drops()
         self.alive: set[int] = set()
         self.monitors = 0
@@ -95,18 +97,23 @@ class WorldNode:
         self.late_cmds = 0  # lockstep: commands that missed their tick's deadline (discarded)
         self._obs_pubs: dict[int, zenoh.Publisher] = {}
         self.tick_pub = session.declare_publisher(keys.tick, **node.MONITOR)
+        self.roster_pub = session.declare_publisher(keys.roster, **node.RELIABLE)
 
     def next_item(self, until: float) -> node.Item | None:
-        """The next command or membership event before `until`, or None."""
+        """The next membership event or command before `until`, or None."""
         while True:
-            rest = until - time.monotonic()
-            if rest <= 0:
-                return self.inbox.get_nowait()
-            item = self.inbox.get(min(rest, 0.25))
+            item = self.inbox.get_nowait()
             if item is not None:
                 return item
+            got = self.cmds_in.recv(until)
+            if got is not None:
+                return ("cmd", *got)
+            if time.monotonic() >= until:
+                return self.inbox.get_nowait()
 
-    def publish_obs(self, obs: list[wire.Obs]) -> None:
+    def publish_obs(self, obs: list[wire.Obs], lockstep: bool, wait: float) -> None:
+        """Roster(t) for the hub first (it then knows whose states to expect), then each Obs."""
+        self.roster_pub.put(wire.Roster(self.logic.t, self.logic.roster, lockstep, wait).encode())
         for o in obs:
             pub = self._obs_pubs.get(o.id)
             if pub is None:
@@ -181,7 +188,7 @@ class WorldNode:
         for t in range(steps):
             began = time.monotonic()
             watch.check()
-            self.publish_obs(self.logic.observe(sorted(self.alive), lockstep=True, wait=wait))
+            self.publish_obs(self.logic.observe(sorted(self.alive), lockstep=True, wait=wait), True, wait)
             waiting = set(self.logic.roster)
             cmds: dict[int, wire.Cmd] = {}
             end = began + deadline
@@ -208,13 +215,14 @@ class WorldNode:
     def run_realtime(self, rate: float, watch: node.ParentWatch) -> None:
         steps = self.params.steps
         period = 1.0 / rate
+        wait = RT_WAIT * period
         newest: dict[int, wire.Cmd] = {}
         applied: dict[int, int] = {}
         boundary = time.monotonic()
         for t in range(steps):
             began = time.monotonic()
             watch.check()
-            self.publish_obs(self.logic.observe(sorted(self.alive), lockstep=False, wait=RT_WAIT * period))
+            self.publish_obs(self.logic.observe(sorted(self.alive), lockstep=False, wait=wait), False, wait)
             boundary += period
             fresh: set[int] = set()
             while True:
@@ -256,16 +264,14 @@ def run(args: argparse.Namespace) -> int:
     params = params_from_args(args)
     check_clock(args, params)
     node.check_zenoh_arguments(args)
-    node.install_signals()
     keys = wire.Keys(args.swarm)
     watch = node.ParentWatch(args.exit_with_parent)
-    session = node.open_session(args)
+    session = node.open_session(args, "world")
     world: WorldNode | None = None
     try:
         world = WorldNode(params, keys, session)
         inbox = world.inbox
         held: list[object] = [  # undeclared when garbage-collected: keep them
-            session.declare_subscriber(keys.all_cmds, inbox.data("cmd")),
             session.liveliness().declare_subscriber(
                 keys.all_agent_alive, inbox.liveliness("alive"), history=True
             ),
@@ -300,4 +306,6 @@ def run(args: argparse.Namespace) -> int:
     except KeyboardInterrupt:
         return 130
     finally:
+        if world is not None:
+            world.waker.stop()
         session.close()

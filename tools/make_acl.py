@@ -1,0 +1,264 @@
+#!/usr/bin/env python
+"""Zenoh configs for one swarm with user/password auth and per-process access control.
+
+The wire promises that agent i writes (puts and liveliness tokens) only under
+``zswarm/<swarm>/agent/<i>/``; this tool makes the router enforce it. Every
+process logs in with its own user name (``agent<i>``, ``world``, ``hub``, ``monitor``)
+and the router, with ``default_permission: "deny"``, lets each one put,
+declare tokens, subscribe and receive exactly the keys that its module in
+`zswarm/net` uses, and nothing else:
+
+| user     | puts and tokens (ingress)         | subscribes to and receives (egress)           |
+|----------|-----------------------------------|-----------------------------------------------|
+| agent<i> | agent/<i>/{state,cmd,stats,alive} | agent/*/{state,alive}, world/obs/<i>,         |
+|          |                                   | hub/{states,alive}                            |
+| world    | world/obs/<i> (i < N),            | agent/*/{cmd,alive}, monitor/alive            |
+|          | world/{roster,tick,alive}         |                                               |
+| hub      | hub/{states,stats,alive}          | agent/*/{state,alive}, world/roster           |
+| monitor  | monitor/alive                     | world/tick, agent/*/stats, hub/stats          |
+
+(all under ``zswarm/<swarm>/``). So agent 1 can neither move agent 2 (a Cmd
+on agent/2/cmd), nor speak for it (a State on agent/2/state, or its token),
+nor pose as the world (an Obs or a Tick), nor read another agent's Obs: the
+router drops such messages, silently. Every user may also see the others'
+subscriber declarations: a publisher that sees none sends nothing. The
+router's own token is its own session's and passes no access control.
+tests/integration/test_access.py runs a swarm under these rules and checks
+what they refuse.
+
+    python tools/make_acl.py --swarm lab --agents 50 --out /etc/zswarm
+
+writes into OUT (files holding passwords are readable by their owner only):
+
+    users.txt        user:password lines, the router's dictionary (kept and
+                     extended when OUT already holds one)
+    router.json5     the router's config: auth dictionary + access control
+    agent<i>.json5   agent i's credentials, one file per robot
+    world.json5, monitor.json5
+
+and every process loads its file with the existing ``--zenoh-config`` flag::
+
+    zswarm router  --zenoh-config OUT/router.json5 --swarm lab --listen tcp/0.0.0.0:7447
+    zswarm world   --zenoh-config OUT/world.json5  --swarm lab --connect tcp/HOST:7447 ...
+    zswarm agent   --zenoh-config OUT/agent7.json5 --swarm lab --connect tcp/HOST:7447 --id 7 ...
+
+The router refuses a wrong or missing password at once; a zswarm process
+(which retries the router forever, so that nodes can boot in any order) then
+keeps retrying and never joins, with no error line. User/password
+authentication sends the password in the clear unless the link is TLS: on a
+network you do not trust, listen and connect on ``tls/`` endpoints
+(ZENOH-NOTES.md "Security").
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import re
+import secrets
+import sys
+from pathlib import Path
+from typing import Any
+
+sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
+
+from zswarm.net import wire  # after the path is set
+
+_USER_RE = re.compile(r"[A-Za-z0-9_-]+")
+
+
+def agent_user(i: int) -> str:
+    return f"agent{i}"
+
+
+def users(n_agents: int) -> list[str]:
+    """Every user name of a swarm of n_agents: the agents, the world, the hub, the monitor."""
+    return [agent_user(i) for i in range(n_agents)] + ["world", "hub", "monitor"]
+
+
+def _rule(rule_id: str, flow: str, messages: list[str], key_exprs: list[str]) -> dict[str, Any]:
+    return {"id": rule_id, "permission": "allow", "flows": [flow], "messages": messages,
+            "key_exprs": key_exprs}  # fmt: skip
+
+
+def access_control(swarm: str, n_agents: int) -> dict[str, Any]:
+    """The router's `access_control` block: deny by default, allow what each process uses."""
+    if n_agents < 1:
+        raise ValueError(f"n_agents={n_agents}: at least 1")
+    keys = wire.Keys(swarm)  # raises ValueError on a bad swarm id
+    obs = [keys.obs(i) for i in range(n_agents)]
+    monitored = [keys.tick, keys.all_agent_stats, keys.hub_stats]
+    rules = [
+        # A publisher learns from the router's subscriber declarations that
+        # someone listens; without them it sends nothing (and no error).
+        _rule("see-subscribers", "egress", ["declare_subscriber"], [f"{keys.root}/**"]),
+        # Every agent: the others' states, and who is alive. (A liveliness
+        # subscriber with history=True asks for the current tokens within
+        # its declaration: "liveliness_query" is not needed.)
+        # Through the hub, the same states come as one Bundle a tick.
+        _rule("agent-in", "ingress", ["declare_subscriber"], [keys.all_states, keys.hub_states]),
+        _rule("agent-in-alive", "ingress", ["declare_liveliness_subscriber"],
+              [keys.all_agent_alive, keys.hub_alive]),
+        _rule("agent-out", "egress", ["put"], [keys.all_states, keys.hub_states]),
+        _rule("agent-out-alive", "egress", ["liveliness_token"], [keys.all_agent_alive, keys.hub_alive]),
+        # The world: puts every Obs, the Roster and the Tick, reads commands and tokens.
+        _rule("world-in", "ingress", ["put"], [*obs, keys.roster, keys.tick]),
+        _rule("world-in-token", "ingress", ["liveliness_token"], [keys.world_alive]),
+        _rule("world-in-sub", "ingress", ["declare_subscriber"], [keys.all_cmds]),
+        _rule("world-in-alive", "ingress", ["declare_liveliness_subscriber"],
+              [keys.all_agent_alive, keys.monitor_alive]),
+        _rule("world-out", "egress", ["put"], [keys.all_cmds]),
+        _rule("world-out-alive", "egress", ["liveliness_token"], [keys.all_agent_alive, keys.monitor_alive]),
+        # The hub: reads the states and the Roster, puts the Bundle and its counters.
+        _rule("hub-in", "ingress", ["put"], [keys.hub_states, keys.hub_stats]),
+        _rule("hub-in-token", "ingress", ["liveliness_token"], [keys.hub_alive]),
+        _rule("hub-in-sub", "ingress", ["declare_subscriber"], [keys.all_states, keys.roster]),
+        _rule("hub-in-alive", "ingress", ["declare_liveliness_subscriber"], [keys.all_agent_alive]),
+        _rule("hub-out", "egress", ["put"], [keys.all_states, keys.roster]),
+        _rule("hub-out-alive", "egress", ["liveliness_token"], [keys.all_agent_alive]),
+        # The monitor: only listens, and shows it is there.
+        _rule("monitor-in", "ingress", ["declare_subscriber"], monitored),
+        _rule("monitor-in-token", "ingress", ["liveliness_token"], [keys.monitor_alive]),
+        _rule("monitor-out", "egress", ["put"], monitored),
+    ]  # fmt: skip
+    subjects = [{"id": u, "usernames": [u]} for u in users(n_agents)]
+    policies = [
+        {"id": "world", "subjects": ["world"],
+         "rules": ["see-subscribers", "world-in", "world-in-token", "world-in-sub", "world-in-alive",
+                   "world-out", "world-out-alive"]},
+        {"id": "hub", "subjects": ["hub"],
+         "rules": ["see-subscribers", "hub-in", "hub-in-token", "hub-in-sub", "hub-in-alive", "hub-out",
+                   "hub-out-alive"]},
+        {"id": "monitor", "subjects": ["monitor"],
+         "rules": ["see-subscribers", "monitor-in", "monitor-in-token", "monitor-out"]},
+    ]  # fmt: skip
+    for i in range(n_agents):
+        me = agent_user(i)
+        rules += [
+            # Its own prefix, nothing else: state, cmd, stats and its token.
+            _rule(f"{me}-own", "ingress", ["put", "liveliness_token"], [keys.agent_prefix(i) + "**"]),
+            # Its own observation only: the world tells no agent what another sees.
+            _rule(f"{me}-obs-in", "ingress", ["declare_subscriber"], [keys.obs(i)]),
+            _rule(f"{me}-obs-out", "egress", ["put"], [keys.obs(i)]),
+        ]
+        policies.append({
+            "id": me, "subjects": [me],
+            "rules": ["see-subscribers", "agent-in", "agent-in-alive", "agent-out", "agent-out-alive",
+                      f"{me}-own", f"{me}-obs-in", f"{me}-obs-out"],
+        })  # fmt: skip
+    return {
+        "enabled": True,
+        "default_permission": "deny",
+        "rules": rules,
+        "subjects": subjects,
+        "policies": policies,
+    }
+
+
+def router_config(swarm: str, n_agents: int, users_file: Path) -> dict[str, Any]:
+    """A router config: the user dictionary and the access control of one swarm."""
+    return {
+        "mode": "router",
+        "transport": {"auth": {"usrpwd": {"dictionary_file": str(Path(users_file).resolve())}}},
+        "access_control": access_control(swarm, n_agents),
+    }
+
+
+def client_config(user: str, password: str) -> dict[str, Any]:
+    """A process's config: only its credentials (zswarm's flags set the rest)."""
+    return {"transport": {"auth": {"usrpwd": {"user": user, "password": password}}}}
+
+
+def render_router(config: dict[str, Any], comment: str) -> str:
+    """JSON5 text of a router config: one rule, subject or policy per line."""
+    lines = [f"// {line}" if line else "//" for line in comment.splitlines()]
+    lines.append("{")
+    for name, value in config.items():
+        if name != "access_control":
+            lines.append(f"  {json.dumps(name)}: {json.dumps(value)},")
+            continue
+        lines.append(f"  {json.dumps(name)}: {{")
+        for key, item in value.items():
+            if isinstance(item, list):
+                lines.append(f"    {json.dumps(key)}: [")
+                lines += [f"      {json.dumps(entry)}," for entry in item]
+                lines.append("    ],")
+            else:
+                lines.append(f"    {json.dumps(key)}: {json.dumps(item)},")
+        lines.append("  },")
+    lines.append("}")
+    return "\n".join(lines) + "\n"
+
+
+def read_users(path: Path) -> dict[str, str]:
+    out: dict[str, str] = {}
+    if path.exists():
+        for line in path.read_text().splitlines():
+            user, sep, password = line.strip().partition(":")
+            if sep and user:
+                out[user] = password
+    return out
+
+
+def _write_private(path: Path, text: str) -> None:
+    """Write a file that holds a password, readable by its owner only."""
+    tmp = path.with_name(path.name + ".tmp")
+    fd = os.open(tmp, os.O_WRONLY | os.O_CREAT | os.O_TRUNC, 0o600)
+    with os.fdopen(fd, "w") as f:
+        f.write(text)
+    os.replace(tmp, path)
+
+
+def write_configs(
+    out: Path, swarm: str, n_agents: int, passwords: dict[str, str] | None = None
+) -> dict[str, Path]:
+    """Write users.txt, router.json5 and one client config per user into `out`.
+
+    Passwords: those given, else those already in out/users.txt, else new
+    random ones. Returns the path of each file by user name ("router" and
+    "users" for the router's two).
+    """
+    out.mkdir(parents=True, exist_ok=True)
+    users_file = out / "users.txt"
+    known = {**read_users(users_file), **(passwords or {})}
+    creds: dict[str, str] = {}
+    for user in users(n_agents):
+        creds[user] = known.get(user) or secrets.token_urlsafe(18)
+    for user, password in known.items():  # keep users of a larger swarm made before
+        creds.setdefault(user, password)
+    for user, password in creds.items():
+        if not _USER_RE.fullmatch(user) or not password or ":" in password or "\n" in password:
+            raise ValueError(f"user {user!r}: names are letters, digits, '_' or '-'; no ':' in passwords")
+    _write_private(users_file, "".join(f"{u}:{p}\n" for u, p in creds.items()))
+    paths = {"users": users_file, "router": out / "router.json5"}
+    made = f"Made by tools/make_acl.py for swarm {swarm!r} of {n_agents} agents."
+    comment = (
+        f"{made}\nzswarm router --zenoh-config {paths['router']} --swarm {swarm} --listen tcp/0.0.0.0:7447\n"
+        "Deny by default: each user may put, declare tokens, subscribe and receive what its process uses."
+    )
+    paths["router"].write_text(render_router(router_config(swarm, n_agents, users_file), comment))
+    for user in users(n_agents):
+        paths[user] = out / f"{user}.json5"
+        _write_private(paths[user], f"// {made}\n{json.dumps(client_config(user, creds[user]), indent=2)}\n")
+    return paths
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser.add_argument("--swarm", default="default", help="swarm id (default: default)")
+    parser.add_argument("--agents", type=int, required=True, metavar="N", help="number of agents N")
+    parser.add_argument("--out", type=Path, required=True, metavar="DIR", help="directory to write into")
+    args = parser.parse_args(argv)
+    try:
+        paths = write_configs(args.out, args.swarm, args.agents)
+    except ValueError as exc:
+        parser.exit(2, f"make_acl: error: {exc}\n")
+    print(f"router: --zenoh-config {paths['router']} (users in {paths['users']})")
+    print(f"world:  --zenoh-config {paths['world']}; monitor: {paths['monitor']}")
+    print(f"agents: --zenoh-config {args.out / 'agent<i>.json5'} for i in 0..{args.agents - 1}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,250 @@
+"""The agents' rules for ONE agent, in plain Python floats and ints.
+
+Why this exists: an agent process steps a single agent per tick, and calling
+the array functions of `zswarm.core.agents` on one-row arrays is dominated by
+numpy's per-call overhead (about 320 µs for `decide` with 50 candidates, where
+the arithmetic itself is a few hundred float operations). These functions do
+the same work with the `math` module and Python scalars.
+
+The contract: every function here must stay operation-for-operation equal to
+its counterpart in `agents.py` (same IEEE double operations, in the same
+order, the same tie-breaks and the same int64 wrap-around of `stamp + M`), so
+an agent stepped here gives the very bits of the simulator's row.
+`tests/test_one_agent.py` compares the two exactly over thousands of random
+configurations; a change to `agents.py` must be repeated here (and in the
+numba engine), or that test fails.
+
+Inputs are what `ndarray.tolist()` gives: candidates sorted by id ascending,
+the stepped agent among them.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+
+from zswarm.core import rng
+from zswarm.core.agents import R_FLOOR
+from zswarm.core.state import NONE, Agents
+from zswarm.params import Params
+
+_I64_MAX = 2**63 - 1
+_TWO64 = 2**64
+_INF = math.inf
+
+
+@dataclass(frozen=True, slots=True)
+class Row:
+    """One agent's memory (one row of `Agents`) as Python scalars."""
+
+    id: int
+    x: tuple[float, float]
+    v: tuple[float, float]
+    a_r: float
+    p_self: tuple[float, float]
+    t_self: int
+    p_att: tuple[float, float]
+    t_att: int
+    tracking: bool
+
+    @classmethod
+    def from_agents(cls, agents: Agents, q: int) -> Row:
+        """Row q of `agents`."""
+        x, v, p_self, p_att = (getattr(agents, f)[q].tolist() for f in ("x", "v", "p_self", "p_att"))
+        return cls(
+            id=int(agents.ids[q]),
+            x=(x[0], x[1]),
+            v=(v[0], v[1]),
+            a_r=float(agents.a_r[q]),
+            p_self=(p_self[0], p_self[1]),
+            t_self=int(agents.t_self[q]),
+            p_att=(p_att[0], p_att[1]),
+            t_att=int(agents.t_att[q]),
+            tracking=bool(agents.tracking[q]),
+        )
+
+    def to_agents(self) -> Agents:
+        """This row as a one-row `Agents`."""
+        return Agents(
+            ids=np.array([self.id], dtype=np.int64),
+            x=np.array([self.x], dtype=np.float64),
+            v=np.array([self.v], dtype=np.float64),
+            a_r=np.array([self.a_r], dtype=np.float64),
+            p_self=np.array([self.p_self], dtype=np.float64),
+            t_self=np.array([self.t_self], dtype=np.int64),
+            p_att=np.array([self.p_att], dtype=np.float64),
+            t_att=np.array([self.t_att], dtype=np.int64),
+            tracking=np.array([self.tracking], dtype=np.bool_),
+        )
+
+
+def _valid(stamp: int, t: int, memory: int) -> bool:
+    """agents.valid for one stamp: t <= stamp + M, with int64's wrap-around.
+
+    numpy adds in int64 and wraps silently, so for M near 2**63 a recent
+    stamp overflows to a negative sum and counts as expired; so here too.
+    """
+    s = stamp + memory
+    if s > _I64_MAX:
+        s -= _TWO64
+    return t <= s
+
+
+def _power(base: float, d: int) -> float:
+    """agents.power: base**d by the same square-and-multiply sequence."""
+    out = 1.0
+    b = base
+    e = d
+    while e > 0:
+        if e & 1:
+            out = out * b
+        b = b * b
+        e >>= 1
+    return out
+
+
+def sight_one(row: Row, seen: Sequence[tuple[float, float]], t: int, params: Params) -> Row:
+    """Step 3 (agents.sight) at the row's position `row.x`.
+
+    `seen`: the targets' new positions, in the order agents.sight gets them.
+    """
+    t_self = row.t_self if _valid(row.t_self, t, params.memory) else NONE
+    p_self = row.p_self
+    if len(seen):
+        x0, x1 = row.x
+        best = -1
+        best_d2 = 0.0
+        for m, (y0, y1) in enumerate(seen):
+            dx = y0 - x0
+            dy = y1 - x1
+            d2 = dx * dx + dy * dy
+            if d2 != d2:  # np.argmin stops at the first NaN
+                best, best_d2 = m, d2
+                break
+            if best < 0 or d2 < best_d2:  # ties: the lowest index
+                best, best_d2 = m, d2
+        if best_d2 <= params.radius * params.radius:
+            y0, y1 = seen[best]
+            p_self = (float(y0), float(y1))
+            t_self = t
+    return Row(row.id, row.x, row.v, row.a_r, p_self, t_self, row.p_att, row.t_att, row.tracking)
+
+
+def shared_memory_one(row: Row, t: int, params: Params) -> tuple[tuple[float, float], int]:
+    """What the row offers its neighbours in step 5 (agents.shared_memory)."""
+    if params.share == "own":
+        return row.p_self, row.t_self
+    if _valid(row.t_att, t, params.memory) and row.t_att > row.t_self:
+        return row.p_att, row.t_att
+    return row.p_self, row.t_self
+
+
+def decide_one(
+    row: Row,
+    cand_ids: Sequence[int],
+    cand_x: Sequence[Sequence[float]],
+    share_p: Sequence[Sequence[float]],
+    share_t: Sequence[int],
+    t: int,
+    params: Params,
+) -> Row:
+    """Steps 4 to 8 for the row (agents.decide), after its step 3.
+
+    The candidates (ids ascending, the row itself among them) are given as
+    parallel lists: ids, positions, offered points and their stamps.
+    """
+    me = row.id
+    x0, x1 = row.x
+    memory = params.memory
+    m = len(cand_ids)
+
+    # 4. agents.neighbours: squared distances (candidate minus self), self at
+    # +inf, a stable sort (ties: the lower index, so the lower id), the first kk.
+    d2 = []
+    for c in cand_x:
+        dx = c[0] - x0
+        dy = c[1] - x1
+        d2.append(dx * dx + dy * dy)
+    j = -1
+    try:
+        while True:
+            j = cand_ids.index(me, j + 1)
+            d2[j] = _INF
+    except ValueError:
+        pass
+    kk = min(params.k, m - 1)
+    total = sum(d2)  # NaN exactly when some d2 is: all are >= 0 (at most inf)
+    if total == total:
+        order = sorted(range(m), key=d2.__getitem__)
+    else:  # a NaN: numpy sorts NaNs last, in index order; Python's sort would not
+        order = sorted(range(m), key=lambda i: (True, 0.0) if d2[i] != d2[i] else (False, d2[i]))
+    # kk = -1 only when m = 0, and then both slices are empty.
+    nbr = order[:kk]
+
+    # 5. agents.attraction: the first maximum of the valid stamps, nearest first.
+    own_p, own_t = shared_memory_one(row, t, params)
+    if nbr:
+        best_j = nbr[0]
+        best_t = share_t[best_j] if _valid(share_t[best_j], t, memory) else NONE
+        for j in nbr[1:]:
+            tj = share_t[j] if _valid(share_t[j], t, memory) else NONE
+            if tj > best_t:
+                best_j, best_t = j, tj
+        bp = share_p[best_j]
+        best_p = (float(bp[0]), float(bp[1]))
+    else:
+        best_t = NONE
+        best_p = (0.0, 0.0)
+    if not _valid(own_t, t, memory):
+        own_t = NONE
+    adopt = best_t > own_t
+    p = best_p if adopt else own_p
+    stamp = best_t if adopt else own_t
+    tracking = stamp != NONE
+    t_self = NONE if adopt else row.t_self
+
+    # 6. agents.attraction_velocity; `+ 0.0` as np.where's 0.0 pull (it turns -0.0 into 0.0).
+    cr = params.c * rng.uniform_one(params.seed, rng.AGENT_R, me, t)
+    v0, v1 = row.v
+    if tracking:
+        vx = params.omega * v0 + cr * (p[0] - x0)
+        vy = params.omega * v1 + cr * (p[1] - x1)
+    else:
+        vx = params.omega * v0 + 0.0
+        vy = params.omega * v1 + 0.0
+
+    # 7. agents.next_repulsion_strength and agents.repulsion_velocity (sum in
+    # ascending id order, i.e. ascending candidate index).
+    a_r = row.a_r
+    if tracking:
+        if a_r > params.a_r_min:
+            down = a_r - params.delta_track
+            a_r = down if down > params.a_r_min else params.a_r_min
+    elif a_r < params.a_r_max:
+        up = a_r + params.delta_explore
+        a_r = up if up < params.a_r_max else params.a_r_max
+    d = params.d
+    sx = 0.0
+    sy = 0.0
+    for j in sorted(nbr):
+        c = cand_x[j]
+        dx = x0 - c[0]
+        dy = x1 - c[1]
+        r = math.sqrt(dx * dx + dy * dy)
+        w = _power(1.0 / (R_FLOOR if r < R_FLOOR else r), d + 1)  # np.maximum keeps a NaN
+        sx = sx + w * dx
+        sy = sy + w * dy
+    strength = _power(a_r * math.sqrt(math.pi / params.k), d)
+    vx = vx + strength * sx
+    vy = vy + strength * sy
+
+    # 8. agents.limit_speed
+    s = math.sqrt(vx * vx + vy * vy)
+    if params.speed_limit == "clip":
+        scale = params.v_agent / s if s > params.v_agent else 1.0
+    else:
+        scale = params.v_agent / s if s > 0 else 1.0
+    return Row(me, row.x, (vx * scale, vy * scale), a_r, row.p_self, t_self, p, stamp, tracking)
