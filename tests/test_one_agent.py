@@ -20,7 +20,7 @@ from zswarm.core import rng
 from zswarm.core.one_agent import Row, decide_one, shared_memory_one, sight_one
 from zswarm.core.state import NONE, Agents, initial_world
 from zswarm.core.step import step
-from zswarm.params import Params
+from zswarm.params import MAX_STEPS, Params
 
 I64_MIN, I64_MAX = -(2**63), 2**63 - 1
 LAYOUTS = ("uniform", "lattice", "cluster", "coincident")
@@ -44,7 +44,7 @@ def random_params(g: np.random.Generator, n_cands: int) -> Params:
     return Params(
         n_agents=max(k + 1, 2),
         k=k,
-        memory=pick(g, [0, 1, 2, 5, 20, 2000, int(g.integers(0, 100)), 2**40, 2**62, I64_MAX]),
+        memory=pick(g, [0, 1, 2, 5, 20, 2000, int(g.integers(0, 100)), 10**9, MAX_STEPS]),
         share=pick(g, ["own", "relay"]),
         speed_limit=pick(g, ["clip", "normalise"]),
         d=int(g.integers(1, 17)),
@@ -162,7 +162,6 @@ def one_config(g: np.random.Generator, stats: Counter[str]) -> None:
     stats["tracking"] += bool(ref_out.tracking[0])
     boundary = np.concatenate([st[nbr[0]], me.t_self, me.t_att]) + p.memory == t
     stats["boundary"] += bool(boundary.any())
-    stats["wrap"] += p.memory == I64_MAX and bool((np.concatenate([st, me.t_self]) > 0).any())
     speed = math.hypot(*ref_out.v[0].tolist())
     stats["clipped"] += p.speed_limit == "clip" and abs(speed - p.v_agent) < 1e-12 * p.v_agent
     stats["normalise"] += p.speed_limit == "normalise"
@@ -176,7 +175,7 @@ def test_sight_offer_and_decide_equal_the_array_rules_over_random_configurations
         one_config(g, stats)
     for fact in (
         "sighted", "no_neighbour", "k_exceeds", "tie_at_cut", "floor", "coincident", "adopt",
-        "tracking", "boundary", "wrap", "clipped", "normalise", "relay",
+        "tracking", "boundary", "clipped", "normalise", "relay",
     ):  # fmt: skip
         assert stats[fact] >= 10, (fact, stats)
 

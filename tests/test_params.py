@@ -47,10 +47,12 @@ def test_defaults_are_the_spec_defaults() -> None:
         ({"share": "gossip"}, "share='gossip'"),
         ({"memory": -1}, "memory=-1"),
         ({"memory": 2.5}, "memory=2.5"),
+        ({"memory": 2**62}, "memory="),
         ({"k": True}, "k=True"),
         ({"a_r_min": 5.0, "a_r_max": 4.0}, "a_r_min=5.0"),
         ({"n_targets": 0}, "n_targets=0"),
         ({"steps": 0}, "steps=0"),
+        ({"steps": 10**13}, "steps="),
         ({"turn_limit": 0.0}, "turn_limit=0.0"),
     ],
 )

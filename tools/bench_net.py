@@ -3,10 +3,13 @@
 
 Runs `zswarm up` (embedded router on a free loopback port) and measures:
 
-* lockstep ticks/s for N = 10, 25, 50 agent processes (world run time, from
-  its summary: start-up excluded), with the median and p99 tick duration;
+* lockstep ticks/s for N = 10, 25, 50 agent processes through the hub (the
+  default of `zswarm up`), and N = 50 without it (world run time, from its
+  summary: start-up excluded), with the median and p99 tick duration;
 * the late-tick percentage in real-time mode at 10 Hz and 20 Hz with N = 50;
 * the resident memory (VmRSS) of agent processes, sampled mid-run;
+* the CPU time per tick of each kind of process (agents, world, hub, router,
+  monitor), which says where a tick's cost goes;
 * with --ceiling, the bare Zenoh ceiling: N Python processes that only
   exchange one small message each per round, all to all (the N^2 deliveries
   a lockstep tick needs, and nothing else), coordinated over a router.
@@ -44,26 +47,67 @@ def rss_mib(pid: int) -> float | None:
     return None
 
 
-def run_up(n: int, ticks: int, clock: list[str], workdir: Path, name: str) -> dict[str, Any]:
-    run_dir = workdir / name
+def cpu_seconds(pid: int) -> float | None:
+    """User + system CPU time of a process so far (Linux /proc)."""
+    try:
+        fields = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
+    except OSError:
+        return None
+    return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
+
+
+def last_tick(log: Path) -> int:
+    """The newest tick in a monitor log (-1 before the first)."""
+    try:
+        with log.open("rb") as f:
+            f.seek(max(0, log.stat().st_size - 4096))
+            lines = f.read().decode(errors="replace").splitlines()
+    except OSError:
+        return -1
+    for line in reversed(lines[1:] or lines):
+        try:
+            rec = json.loads(line)
+        except ValueError:
+            continue
+        if isinstance(rec, dict) and "t" in rec:
+            return int(rec["t"])
+    return -1
+
+
+def group(name: str) -> str:
+    return "agents" if name.startswith("agent") else name
+
+
+def run_up(n: int, ticks: int, flags: list[str], workdir: Path, name: str) -> dict[str, Any]:
+    run_dir = workdir / name.replace(" ", "_")
     k = min(20, n - 1)
-    swarm = f"bench{os.getpid()}-{n}-{len(clock)}"
+    swarm = f"bench{os.getpid()}-{len(list(workdir.iterdir()))}"
     argv = [sys.executable, "-m", "zswarm.cli", "up", "--agents", str(n), "--k", str(k),
-            "--ticks", str(ticks), *clock, "--run-dir", str(run_dir), "--quiet",
+            "--ticks", str(ticks), *flags, "--run-dir", str(run_dir), "--quiet",
             "--swarm", swarm]  # fmt: skip
     load = os.getloadavg()[0]
     proc = subprocess.Popen(argv, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, start_new_session=True)
     rss: list[float] = []
+    # CPU per tick of each kind of process, between 20 % and 80 % of the run.
+    marks: list[tuple[int, dict[str, float]]] = []
     try:
         table = run_dir / "processes.json"
         log = run_dir / "monitor.jsonl"
         while proc.poll() is None:
-            time.sleep(0.5)
-            # Sample memory once the run is well under way (every agent has
-            # exchanged full-size messages).
-            if not rss and table.exists() and log.exists() and log.stat().st_size > 20_000:
-                pids = [p["pid"] for p in json.loads(table.read_text()) if p["name"].startswith("agent")]
-                rss = [r for r in (rss_mib(p) for p in pids) if r is not None]
+            time.sleep(0.2)
+            if not table.exists():
+                continue
+            t = last_tick(log)
+            if len(marks) < 2 and t >= ticks * (0.2 if not marks else 0.8):
+                pids = {p["name"]: p["pid"] for p in json.loads(table.read_text())}
+                cpu: dict[str, float] = {}
+                for pname, pid in pids.items():
+                    c = cpu_seconds(pid)
+                    if c is not None:
+                        cpu[group(pname)] = cpu.get(group(pname), 0.0) + c
+                marks.append((t, cpu))
+                # Memory once every agent has exchanged full-size messages.
+                rss = [r for r in (rss_mib(pid) for pn, pid in pids.items() if pn.startswith("agent")) if r]
         out = proc.communicate()[0].decode()
     finally:
         if proc.poll() is None:
@@ -77,6 +121,10 @@ def run_up(n: int, ticks: int, clock: list[str], workdir: Path, name: str) -> di
         for r in map(json.loads, (run_dir / "monitor.jsonl").read_text().splitlines())
         if "t" in r and "event" not in r
     )
+    cpu_ms: dict[str, float] = {}
+    if len(marks) == 2 and marks[1][0] > marks[0][0]:
+        (t0, a), (t1, b) = marks
+        cpu_ms = {g: 1000 * (b[g] - a[g]) / (t1 - t0) for g in b if g in a}
     return {
         "name": name,
         "n": n,
@@ -88,6 +136,7 @@ def run_up(n: int, ticks: int, clock: list[str], workdir: Path, name: str) -> di
         "p99_ms": durations[min(len(durations) - 1, int(0.99 * len(durations)))],
         "rss_mib": statistics.median(rss) if rss else float("nan"),
         "load": load,
+        "cpu_ms": cpu_ms,
     }
 
 
@@ -188,16 +237,17 @@ def main() -> int:
     scale = 0.3 if args.quick else 1.0
     plan: list[tuple[int, int, list[str], str]] = []
     if args.only != "realtime":
-        for n, ticks in ((10, 1000), (25, 500), (50, 300)):
-            plan.append((n, max(50, int(ticks * scale)), ["--lockstep"], f"lockstep N={n}"))
+        for n, ticks in ((10, 3000), (25, 1500), (50, 1000)):
+            plan.append((n, max(100, int(ticks * scale)), ["--lockstep"], f"lockstep N={n}"))
+        plan.append((50, max(50, int(150 * scale)), ["--lockstep", "--no-hub"], "lockstep N=50 no hub"))
     if args.only != "lockstep":
-        for hz, ticks in ((10, 300), (20, 400)):
-            plan.append((50, max(50, int(ticks * scale)), ["--rate", str(hz)], f"real-time {hz} Hz N=50"))
+        for hz, ticks in ((10, 1200), (20, 1200)):
+            plan.append((50, max(100, int(ticks * scale)), ["--rate", str(hz)], f"real-time {hz} Hz N=50"))
     rows = []
     with tempfile.TemporaryDirectory(prefix="zswarm-bench-") as tmp:
-        for n, ticks, clock, name in plan:
+        for n, ticks, flags, name in plan:
             print(f"running {name} ({ticks} ticks)...", file=sys.stderr, flush=True)
-            rows.append(run_up(n, ticks, clock, Path(tmp), name))
+            rows.append(run_up(n, ticks, flags, Path(tmp), name))
     print(f"\nzswarm distributed runtime on {os.cpu_count()} cores")
     head = (
         f"{'run':<24}{'ticks':>7}{'ticks/s':>9}{'late %':>8}{'median ms':>11}"
@@ -210,6 +260,14 @@ def main() -> int:
             f"{r['name']:<24}{r['ticks']:>7}{r['rate']:>9.1f}{r['late_pct']:>8.2f}{r['median_ms']:>11.2f}"
             f"{r['p99_ms']:>9.2f}{r['rss_mib']:>15.1f}{r['load']:>6.1f}"
         )
+    print("\nCPU per tick (ms, all processes of a kind, from 20 % to 80 % of each run)")
+    groups = ("agents", "world", "hub", "router", "monitor")
+    print(f"{'run':<24}" + "".join(f"{g:>9}" for g in groups) + f"{'per agent':>11}")
+    for r in rows:
+        c = r["cpu_ms"]
+        cells = "".join(f"{c[g]:>9.2f}" if g in c else f"{'-':>9}" for g in groups)
+        per_agent = f"{c['agents'] / r['n']:>11.3f}" if "agents" in c else ""
+        print(f"{r['name']:<24}{cells}{per_agent}")
     if args.ceiling:
         print("\nbare Zenoh ceiling: N processes, one message each per round, all to all")
         for n, rounds in ((10, 300), (25, 200), (50, 100)):

@@ -34,7 +34,7 @@ writes into OUT (files holding passwords are readable by their owner only):
                      extended when OUT already holds one)
     router.json5     the router's config: auth dictionary + access control
     agent<i>.json5   agent i's credentials, one file per robot
-    world.json5, monitor.json5
+    world.json5, hub.json5, monitor.json5
 
 and every process loads its file with the existing ``--zenoh-config`` flag::
 

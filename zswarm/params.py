@@ -25,6 +25,8 @@ ShareMode = Literal["own", "relay"]
 SpeedLimit = Literal["clip", "normalise"]
 Placement = Literal["uniform", "centre"]
 
+MAX_STEPS = 10**12  # bound of T and of M
+
 
 class ParamError(ValueError):
     """A parameter value that is not allowed; the message names it."""
@@ -105,7 +107,9 @@ class Params:
         )
         need(self.v_agent > 0, "v_agent", "a positive speed")
         need(self.v_target >= 0, "v_target", "a speed >= 0")
-        need(self.memory >= 0, "memory", "an integer number of steps >= 0")
+        # Far beyond any run, and it keeps stamp + M exact in int64 with an
+        # empty memory slot (stamp NONE = -2**62) never counting as valid.
+        need(0 <= self.memory <= MAX_STEPS, "memory", f"an integer number of steps in [0, {MAX_STEPS:.0e}]")
         need(self.c >= 0, "c", "a weight >= 0")
         need(0 < self.a_r_min <= self.a_r_max, "a_r_min", "in (0, a_r_max]")
         # Bounds that keep (alpha / R_FLOOR)**d finite (agents.R_FLOOR).
@@ -123,7 +127,7 @@ class Params:
             "centre_radius",
             "in (0, L/2]",
         )
-        need(self.steps >= 1, "steps", "an integer >= 1")
+        need(1 <= self.steps <= MAX_STEPS, "steps", f"an integer in [1, {MAX_STEPS:.0e}]")
         need(0 <= self.seed < 2**63, "seed", "an integer in [0, 2**63)")
 
     @property

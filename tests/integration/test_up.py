@@ -10,7 +10,7 @@ from pathlib import Path
 
 import pytest
 
-from .conftest import Procs, pid_alive, read_jsonl, ticks, wait_for, zswarm_cmd
+from .conftest import Procs, free_port, pid_alive, read_jsonl, ticks, wait_for, zswarm_cmd
 
 pytestmark = pytest.mark.integration
 
@@ -67,6 +67,7 @@ def test_up_stops_every_process_within_2s_on_a_signal(
         (["up", "--agents", "5", "--k", "10"], "k=10"),
         (["up", "--agents", "5", "--k", "2", "--rate", "0"], "--rate=0"),
         (["up", "--agents", "5", "--k", "2", "--swarm", "a/b"], "swarm id"),
+        (["up", "--agents", "5", "--k", "2", "--agent-nice", "-5"], "--agent-nice=-5"),
         (["agent", "--id", "7", "--agents", "5", "--k", "2"], "--id=7"),
         (["world", "--agents", "5", "--k", "2", "--lease-ms", "5"], "--lease-ms=5"),
         (["world", "--agents", "5", "--k", "2", "--policy", "sneaky"], "sneaky"),
@@ -91,3 +92,19 @@ def test_each_process_closes_its_session_and_exits_within_2s(make_swarm, sig: in
         assert time.monotonic() - began < 2.0, name
         assert code in (0, 130, 128 + signal.SIGTERM), f"{name} exited {code}: {sw.procs.log(name)}"
         assert "Traceback" not in sw.procs.log(name), sw.procs.log(name)
+
+
+@pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM], ids=["SIGINT", "SIGTERM"])
+def test_a_process_still_waiting_for_its_router_ends_on_a_signal(procs: Procs, swarm: str, sig: int) -> None:
+    # Nothing listens on this port: zenoh.open keeps retrying, and Python
+    # signal handlers cannot run inside it, so until the session is open the
+    # default action must stand.
+    endpoint = f"tcp/127.0.0.1:{free_port()}"
+    proc = procs.start("agent0", zswarm_cmd("agent", "--id", "0", "--agents", "2", "--k", "1",
+                                            "--connect", endpoint, "--swarm", swarm))  # fmt: skip
+    wait_for(lambda: "connecting to" in procs.log("agent0"), 30, "the agent to try its router")
+    time.sleep(0.5)
+    began = time.monotonic()
+    proc.send_signal(sig)
+    assert procs.wait("agent0", 2.0) == -sig
+    assert time.monotonic() - began < 2.0

@@ -8,8 +8,8 @@ the same work with the `math` module and Python scalars.
 
 The contract: every function here must stay operation-for-operation equal to
 its counterpart in `agents.py` (same IEEE double operations, in the same
-order, the same tie-breaks and the same int64 wrap-around of `stamp + M`), so
-an agent stepped here gives the very bits of the simulator's row.
+order, the same tie-breaks), so an agent stepped here gives the very bits of
+the simulator's row.
 `tests/test_one_agent.py` compares the two exactly over thousands of random
 configurations; a change to `agents.py` must be repeated here (and in the
 numba engine), or that test fails.
@@ -31,8 +31,6 @@ from zswarm.core.agents import R_FLOOR
 from zswarm.core.state import NONE, Agents
 from zswarm.params import Params
 
-_I64_MAX = 2**63 - 1
-_TWO64 = 2**64
 _INF = math.inf
 
 
@@ -82,15 +80,12 @@ class Row:
 
 
 def _valid(stamp: int, t: int, memory: int) -> bool:
-    """agents.valid for one stamp: t <= stamp + M, with int64's wrap-around.
+    """agents.valid for one stamp: t <= stamp + M.
 
-    numpy adds in int64 and wraps silently, so for M near 2**63 a recent
-    stamp overflows to a negative sum and counts as expired; so here too.
+    Exact in int64 as in numpy: Params bounds M by MAX_STEPS (10**12), and
+    stamps lie in [NONE, t], so stamp + M never wraps.
     """
-    s = stamp + memory
-    if s > _I64_MAX:
-        s -= _TWO64
-    return t <= s
+    return t <= stamp + memory
 
 
 def _power(base: float, d: int) -> float:

@@ -150,7 +150,7 @@ def run(args: argparse.Namespace) -> int:
     me = AgentNode(args.id, params, keys, use_hub=args.hub)
     watch = node.ParentWatch(args.exit_with_parent)
     name = f"agent {args.id}"
-    session = node.open_session(args, name, runtime=node.ONE_THREAD_RUNTIME)
+    session = node.open_session(args, name)
     waker = node.Waker()
     try:
         events = node.Inbox(waker)

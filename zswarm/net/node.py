@@ -139,10 +139,11 @@ def zenoh_config(args: argparse.Namespace, mode: str | None = None) -> zenoh.Con
     return conf
 
 
-# Zenoh's worker pools for a process whose main thread does the work: every
-# pool hands over to one worker thread. Fewer threads per message means fewer
-# context switches, which dominate when dozens of agents share two cores
-# (measured: about 10 % less CPU per agent tick at N = 50). A ZENOH_RUNTIME
+# Zenoh's worker pools for a process with one link (to its router) whose main
+# thread does the work: every pool hands over to one worker thread. Fewer
+# threads per message means fewer context switches, which dominate when
+# dozens of processes share two cores (measured: about 10 % less CPU per
+# agent tick at N = 50). Routers keep Zenoh's default pools; a ZENOH_RUNTIME
 # set by the user wins.
 ONE_THREAD_RUNTIME = (
     "(rx: (handover: app), tx: (handover: app), acc: (handover: app), net: (handover: app),"
@@ -150,9 +151,7 @@ ONE_THREAD_RUNTIME = (
 )
 
 
-def open_session(
-    args: argparse.Namespace, name: str, mode: str | None = None, runtime: str | None = None
-) -> zenoh.Session:
+def open_session(args: argparse.Namespace, name: str, mode: str | None = None) -> zenoh.Session:
     """Open the process's session, then install the signal handlers.
 
     Until the session is open, SIGINT and SIGTERM keep their default action:
@@ -162,12 +161,11 @@ def open_session(
     """
     if os.environ.get("ZENOH_RUNTIME") == "":
         os.environ.pop("ZENOH_RUNTIME")  # an empty value makes zenoh.open panic
-    if runtime is not None:
-        os.environ.setdefault("ZENOH_RUNTIME", runtime)
     conf = zenoh_config(args, mode)
     for sig in (signal.SIGINT, signal.SIGTERM, signal.SIGHUP):
         signal.signal(sig, signal.SIG_DFL)
     if (mode or getattr(args, "mode", "client")) != "router":
+        os.environ.setdefault("ZENOH_RUNTIME", ONE_THREAD_RUNTIME)
         log(name, f"connecting to {', '.join(args.connect or [DEFAULT_ENDPOINT])}")
     session = zenoh.open(conf)
     install_signals()
