@@ -90,13 +90,12 @@ class AgentLogic:
 class CandidateRows:
     """The rows an agent picks its neighbours from, as plain lists sorted by id.
 
-    Lists, not arrays: one agent's step runs on Python floats, and filling
-    lists from States or from a Bundle's `tolist()` costs least.
+    Lists, not arrays: one agent's step runs on Python floats.
     """
 
     ids: list[int]
-    x: list[list[float]]
-    share_p: list[list[float]]
+    x: list[tuple[float, float]]
+    share_p: list[tuple[float, float]]
     share_t: list[int]
 
     @classmethod
@@ -104,21 +103,27 @@ class CandidateRows:
         rows = sorted(states, key=lambda st: st.id)
         return cls(
             ids=[st.id for st in rows],
-            x=[[st.x[0], st.x[1]] for st in rows],
-            share_p=[[st.offer[0], st.offer[1]] for st in rows],
+            x=[st.x for st in rows],
+            share_p=[(st.offer[0], st.offer[1]) for st in rows],
             share_t=[st.offer[2] for st in rows],
         )
 
     @classmethod
     def of_bundle(cls, bundle: Bundle, own: State, oldest: int) -> CandidateRows:
         """The bundle's rows of tick `oldest` or newer, with `own` in place of its own row."""
-        keep = (bundle.ids != own.id) & (bundle.ticks >= oldest)
-        ids: list[int] = bundle.ids[keep].tolist()
-        out = cls(ids, bundle.x[keep].tolist(), bundle.offer_p[keep].tolist(), bundle.offer_t[keep].tolist())
-        q = bisect.bisect_left(ids, own.id)
-        out.ids.insert(q, own.id)
-        out.x.insert(q, [own.x[0], own.x[1]])
-        out.share_p.insert(q, [own.offer[0], own.offer[1]])
+        out = cls([], [], [], [])
+        me = own.id
+        b = bundle
+        for i, tk, x, p, st in zip(b.ids, b.ticks, b.x, b.offer_p, b.offer_t, strict=True):
+            if i != me and tk >= oldest:
+                out.ids.append(i)
+                out.x.append(x)
+                out.share_p.append(p)
+                out.share_t.append(st)
+        q = bisect.bisect_left(out.ids, me)
+        out.ids.insert(q, me)
+        out.x.insert(q, own.x)
+        out.share_p.insert(q, own.offer[:2])
         out.share_t.insert(q, own.offer[2])
         return out
 

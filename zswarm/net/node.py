@@ -139,12 +139,11 @@ def zenoh_config(args: argparse.Namespace, mode: str | None = None) -> zenoh.Con
     return conf
 
 
-# Zenoh's worker pools for a process with one link (to its router) whose main
-# thread does the work: every pool hands over to one worker thread. Fewer
-# threads per message means fewer context switches, which dominate when
-# dozens of processes share two cores (measured: about 10 % less CPU per
-# agent tick at N = 50). Routers keep Zenoh's default pools; a ZENOH_RUNTIME
-# set by the user wins.
+# Zenoh's worker pools, all handed over to one worker thread. Fewer threads
+# per message means fewer context switches, which dominate when dozens of
+# processes share two cores (measured at N = 50: about 10 % less CPU per
+# agent tick, and the router's CPU per tick fell from 5.8-6.5 to 2.5-3.7 ms,
+# lockstep 26-30 -> 32-48 ticks/s). A ZENOH_RUNTIME set by the user wins.
 ONE_THREAD_RUNTIME = (
     "(rx: (handover: app), tx: (handover: app), acc: (handover: app), net: (handover: app),"
     " app: (worker_threads: 1))"
@@ -164,8 +163,8 @@ def open_session(args: argparse.Namespace, name: str, mode: str | None = None) -
     conf = zenoh_config(args, mode)
     for sig in (signal.SIGINT, signal.SIGTERM, signal.SIGHUP):
         signal.signal(sig, signal.SIG_DFL)
+    os.environ.setdefault("ZENOH_RUNTIME", ONE_THREAD_RUNTIME)
     if (mode or getattr(args, "mode", "client")) != "router":
-        os.environ.setdefault("ZENOH_RUNTIME", ONE_THREAD_RUNTIME)
         log(name, f"connecting to {', '.join(args.connect or [DEFAULT_ENDPOINT])}")
     session = zenoh.open(conf)
     install_signals()
@@ -255,9 +254,9 @@ class Inbox:
             return None
 
     def drain(self) -> list[Item]:
-        out = []
-        while (item := self.get_nowait()) is not None:
-            out.append(item)
+        out: list[Item] = []
+        while not self.q.empty():  # cheaper than a raised Empty, once or twice a tick
+            out.append(self.q.get_nowait())
         return out
 
 

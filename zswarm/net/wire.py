@@ -39,16 +39,17 @@ equals the id in its key. Each failure raises `WireError` with a short
 
 from __future__ import annotations
 
+import array
+import itertools
 import math
 import re
 import struct
+import sys
 from collections import Counter
 from dataclasses import dataclass
 from typing import Any
 
 import msgpack
-import numpy as np
-from numpy.typing import NDArray
 
 VERSION = 1
 
@@ -228,10 +229,11 @@ def _point(a: Any, b: Any, arena: float, what: str) -> tuple[float, float]:
 def _ids(v: Any, n_agents: int, what: str) -> tuple[int, ...]:
     if type(v) is not list:
         raise WireError("shape", f"{what} is not a list")
-    out = tuple(_int(i, what) for i in v)
-    if any(not 0 <= i < n_agents for i in out):
+    if not all(type(i) is int for i in v):  # every Obs holds one: checks stay C-level where they can
+        raise WireError("shape", f"{what} holds something that is not an integer")
+    if v and (min(v) < 0 or max(v) >= n_agents):
         raise WireError("id", f"{what} holds an id outside [0, {n_agents})")
-    return out
+    return tuple(v)
 
 
 def _unpack(raw: bytes, kind: int, n_fields: int, name: str) -> list[Any]:
@@ -528,9 +530,12 @@ def decode_roster(raw: bytes, n_agents: int) -> Roster:
 
 
 # A Bundle's columns: int64 (id, tick, own stamp, offer stamp) and float64
-# (x0, x1, a_r, own p0, own p1, offer p0, offer p1) per row, little-endian.
+# (x0, x1, a_r, own p0, own p1, offer p0, offer p1) per row, little-endian,
+# and one byte (0 or 1) of tracking state per row.
 _BUNDLE_INTS, _BUNDLE_FLOATS = 4, 7
 _INTS_ROW, _FLOATS_ROW = struct.Struct("<4q"), struct.Struct("<7d")
+_BIG_ENDIAN = sys.byteorder == "big"
+Pair = tuple[float, float]
 
 
 @dataclass(frozen=True, slots=True)
@@ -539,59 +544,61 @@ class Bundle:
 
     One row per agent, ascending ids, each the fields of that agent's State
     (`ticks` holds each State's own t: t itself in lockstep, the newest one
-    in real time). Columns are numpy arrays: an agent takes the whole bundle
-    in a few array operations instead of decoding N messages.
+    in real time). Columns are plain lists: an agent decodes the whole bundle
+    with a few C-level array operations (`array.array`), and its one-agent
+    step takes Python floats. (numpy columns cost more: a process woken for
+    each message pays for every library it touches.)
     """
 
     t: int
-    ids: NDArray[np.int64]
-    ticks: NDArray[np.int64]
-    x: NDArray[np.float64]  # (n, 2)
-    a_r: NDArray[np.float64]
-    s: NDArray[np.bool_]
-    own_p: NDArray[np.float64]  # (n, 2)
-    own_t: NDArray[np.int64]
-    offer_p: NDArray[np.float64]  # (n, 2)
-    offer_t: NDArray[np.int64]
+    ids: list[int]
+    ticks: list[int]
+    x: list[Pair]
+    a_r: list[float]
+    s: list[bool]
+    own_p: list[Pair]
+    own_t: list[int]
+    offer_p: list[Pair]
+    offer_t: list[int]
 
     @classmethod
     def of(cls, t: int, states: list[State]) -> Bundle:
         """The bundle of these (already validated) states, sorted by id."""
         rows = sorted(states, key=lambda st: st.id)
-        # Packed row by row, then viewed as arrays: np.array on a list of
-        # tuples cost ten times as much, once per tick in the hub.
-        ib = b"".join([_INTS_ROW.pack(st.id, st.t, st.own[2], st.offer[2]) for st in rows])
-        fb = b"".join([_FLOATS_ROW.pack(*st.x, st.a_r, *st.own[:2], *st.offer[:2]) for st in rows])
-        ints = np.frombuffer(ib, dtype="<i8").reshape(-1, _BUNDLE_INTS).astype(np.int64)
-        floats = np.frombuffer(fb, dtype="<f8").reshape(-1, _BUNDLE_FLOATS).astype(np.float64)
-        s = np.array([st.s for st in rows], dtype=np.bool_)
-        return cls._of_columns(t, ints, floats, s)
-
-    @classmethod
-    def _of_columns(cls, t: int, ints: NDArray[np.int64], floats: NDArray[np.float64],
-                    s: NDArray[np.bool_]) -> Bundle:  # fmt: skip
-        return cls(t, ints[:, 0], ints[:, 1], floats[:, 0:2], floats[:, 2], s,
-                   floats[:, 3:5], ints[:, 2], floats[:, 5:7], ints[:, 3])  # fmt: skip
+        return cls(
+            t, [st.id for st in rows], [st.t for st in rows], [st.x for st in rows], [st.a_r for st in rows],
+            [st.s for st in rows], [st.own[:2] for st in rows], [st.own[2] for st in rows],
+            [st.offer[:2] for st in rows], [st.offer[2] for st in rows],
+        )  # fmt: skip
 
     def __len__(self) -> int:
         return len(self.ids)
 
     def encode(self) -> bytes:
-        ints = np.stack([self.ids, self.ticks, self.own_t, self.offer_t], axis=1).astype("<i8")
-        floats = np.concatenate([self.x, self.a_r[:, None], self.own_p, self.offer_p], axis=1).astype("<f8")
-        return _pack(
-            [VERSION, BUNDLE, self.t, len(self.ids), ints.tobytes(), floats.tobytes(),
-             self.s.astype(np.uint8).tobytes()]
-        )  # fmt: skip
+        rows = zip(self.ids, self.ticks, self.own_t, self.offer_t, strict=True)
+        ints = b"".join(_INTS_ROW.pack(*r) for r in rows)
+        floats = b"".join(
+            _FLOATS_ROW.pack(x[0], x[1], a, o[0], o[1], f[0], f[1])
+            for x, a, o, f in zip(self.x, self.a_r, self.own_p, self.offer_p, strict=True)
+        )
+        return _pack([VERSION, BUNDLE, self.t, len(self.ids), ints, floats, bytes(map(int, self.s))])
 
 
-def _memory_ok(p: NDArray[np.float64], stamp: NDArray[np.int64], ticks: NDArray[np.int64],
-               arena: float) -> tuple[bool, bool]:  # fmt: skip
-    """(stamps empty or in [0, own tick], points of non-empty slots inside the arena)."""
-    empty = stamp == NONE_STAMP
-    times = bool(np.all(empty | ((stamp >= 0) & (stamp <= ticks))))
-    inside = bool(np.all(empty | np.all((p >= 0.0) & (p <= arena), axis=1)))
-    return times, inside
+def _column(raw: bytes, code: str) -> array.array[Any]:
+    col = array.array(code)
+    col.frombytes(raw)
+    if _BIG_ENDIAN:
+        col.byteswap()
+    return col
+
+
+def _memory_fault(p0: array.array[float], p1: array.array[float], stamps: array.array[int],
+                  ticks: array.array[int], arena: float) -> str | None:  # fmt: skip
+    """Why a column of memory slots is wrong (None when every slot is right)."""
+    for s, tk, a, b in zip(stamps, ticks, p0, p1, strict=True):
+        if s != NONE_STAMP and not (0 <= s <= tk and 0.0 <= a <= arena and 0.0 <= b <= arena):
+            return "time" if not 0 <= s <= tk else "arena"
+    return None
 
 
 def decode_bundle(raw: bytes, arena: float, n_agents: int) -> Bundle:
@@ -605,24 +612,27 @@ def decode_bundle(raw: bytes, arena: float, n_agents: int) -> Bundle:
     sizes = (8 * _BUNDLE_INTS * n, 8 * _BUNDLE_FLOATS * n, n)
     if not all(type(c) is bytes and len(c) == size for c, size in zip((ib, fb, sb), sizes, strict=True)):
         raise WireError("shape", f"Bundle columns are not {n} rows of the documented layout")
-    ints = np.frombuffer(ib, dtype="<i8").reshape(n, _BUNDLE_INTS).astype(np.int64)
-    floats = np.frombuffer(fb, dtype="<f8").reshape(n, _BUNDLE_FLOATS).astype(np.float64)
-    s8 = np.frombuffer(sb, dtype=np.uint8)
-    if np.any(s8 > 1):
+    if sb.translate(None, b"\x00\x01"):
         raise WireError("shape", "Bundle tracking flags are not 0 or 1")
-    b = Bundle._of_columns(t, ints, floats, s8.astype(np.bool_))
-    if n and (b.ids[0] < 0 or b.ids[-1] >= n_agents or np.any(np.diff(b.ids) <= 0)):
+    ints, floats = _column(ib, "q"), _column(fb, "d")
+    ids, ticks, own_t, offer_t = (ints[c::_BUNDLE_INTS] for c in range(_BUNDLE_INTS))
+    if n and (ids[0] < 0 or ids[-1] >= n_agents or any(a >= b for a, b in itertools.pairwise(ids))):
         raise WireError("id", f"Bundle ids are not ascending ids in [0, {n_agents})")
-    if np.any((b.ticks < 0) | (b.ticks > t)):
+    if n and (min(ticks) < 0 or max(ticks) > t):
         raise WireError("time", f"a Bundle row's tick is not in [0, t={t}]")
-    if not np.all(np.isfinite(floats)):
+    total = sum(floats)
+    if total - total != 0.0:  # NaN or infinity somewhere (or a sum beyond any arena)
         raise WireError("nonfinite", "a Bundle number is NaN or infinite")
-    if np.any((b.x < 0.0) | (b.x > arena)):
+    x0, x1, a_r, o0, o1, f0, f1 = (floats[c::_BUNDLE_FLOATS] for c in range(_BUNDLE_FLOATS))
+    if n and (min(x0) < 0.0 or max(x0) > arena or min(x1) < 0.0 or max(x1) > arena):
         raise WireError("arena", f"a Bundle pose is outside the arena [0, {arena}]^2")
-    for p, stamp, what in ((b.own_p, b.own_t, "own sighting"), (b.offer_p, b.offer_t, "shared memory")):
-        times, inside = _memory_ok(p, stamp, b.ticks, arena)
-        if not times:
+    for p0, p1, stamps, what in ((o0, o1, own_t, "own sighting"), (f0, f1, offer_t, "shared memory")):
+        fault = _memory_fault(p0, p1, stamps, ticks, arena)
+        if fault == "time":
             raise WireError("time", f"a Bundle {what} stamp is neither empty nor a tick in [0, its t]")
-        if not inside:
+        if fault == "arena":
             raise WireError("arena", f"a Bundle {what} is outside the arena [0, {arena}]^2")
-    return b
+    return Bundle(
+        t, ids.tolist(), ticks.tolist(), list(zip(x0, x1, strict=True)), a_r.tolist(), [b == 1 for b in sb],
+        list(zip(o0, o1, strict=True)), own_t.tolist(), list(zip(f0, f1, strict=True)), offer_t.tolist(),
+    )  # fmt: skip
