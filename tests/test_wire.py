@@ -217,3 +217,60 @@ def test_drops_count_by_reason() -> None:
             drops.add(err)
     assert drops.as_dict() == {"decode": 1, "nonfinite": 2}
     assert drops.total() == 3
+
+
+# ------------------------------------------------------ hub: Roster, Bundle
+
+
+def bundle(states: list[wire.State] | None = None, t: int = 7) -> wire.Bundle:
+    rows = states if states is not None else [state(id=i, x=(1.0 + i, 2.0)) for i in (4, 0, 3)]
+    return wire.Bundle.of(t, rows)
+
+
+def bundle_raw(b: wire.Bundle, **columns: bytes) -> bytes:
+    """b's encoding with some of its raw columns ("ints", "floats", "s") replaced."""
+    m = msgpack.unpackb(b.encode())
+    for name, raw in columns.items():
+        m[{"ints": 4, "floats": 5, "s": 6}[name]] = raw
+    return bytes(msgpack.packb(m, use_bin_type=True))
+
+
+def test_roster_and_bundle_round_trip_exactly_with_rows_by_id() -> None:
+    r = wire.Roster(t=7, ids=(0, 3, 4), lockstep=False, wait=0.04)
+    assert wire.decode_roster(r.encode(), N) == r
+    b = bundle()
+    assert b.ids == [0, 3, 4] and b.x[0] == (1.0, 2.0) and len(b) == 3
+    assert wire.decode_bundle(b.encode(), L, N) == b
+    assert wire.decode_bundle(wire.Bundle.of(7, []).encode(), L, N) == wire.Bundle.of(7, [])
+    older = [state(id=1, t=5, offer=(3.0, 4.0, 2)), state(id=2)]  # real time: rows of older ticks
+    assert wire.decode_bundle(bundle(older).encode(), L, N).ticks == [5, 7]
+
+
+def test_bad_rosters_are_refused() -> None:
+    assert reason(wire.decode_roster, wire.Roster(7, (0, 10), True, 0.5).encode(), N) == "id"
+    assert reason(wire.decode_roster, wire.Roster(7, (0,), True, -1.0).encode(), N) == "time"
+    assert reason(wire.decode_roster, state().encode(), N) == "kind"
+
+
+def test_bad_bundles_are_refused_whole_with_a_reason() -> None:
+    b = bundle()
+    floats = msgpack.unpackb(b.encode())[5]
+    too_many = bytes(msgpack.packb([wire.VERSION, wire.BUNDLE, 7, N + 1, b"", b"", b""]))
+    cases = {
+        "rows beyond N": (too_many, "shape"),
+        "short column": (bundle_raw(b, floats=floats[:-8]), "shape"),
+        "flag not 0/1": (bundle_raw(b, s=b"\x00\x02\x01"), "shape"),
+        "ids not ascending": (bundle([state(id=3), state(id=3)]).encode(), "id"),
+        "id outside N": (bundle([state(id=N)]).encode(), "id"),
+        "row tick after t": (bundle([state(t=8)]).encode(), "time"),
+        "NaN": (bundle([state(a_r=math.nan)]).encode(), "nonfinite"),
+        "infinity": (bundle([state(x=(math.inf, 1.0))]).encode(), "nonfinite"),
+        "pose outside": (bundle([state(x=(1.0, L + 1))]).encode(), "arena"),
+        "stamp after its tick": (bundle([state(offer=(3.0, 4.0, 8))]).encode(), "time"),
+        "sighting outside": (bundle([state(own=(-1.0, 4.0, 6))]).encode(), "arena"),
+        "another kind": (state().encode(), "kind"),
+    }
+    for what, (raw, why) in cases.items():
+        assert reason(wire.decode_bundle, raw, L, N) == why, what
+    # An empty slot's point means nothing: it may lie anywhere (finite).
+    assert wire.decode_bundle(bundle([state(own=(-5.0, 99.0, EMPTY))]).encode(), L, N).own_t == [EMPTY]

@@ -10,9 +10,11 @@ Runs `zswarm up` (embedded router on a free loopback port) and measures:
 * the resident memory (VmRSS) of agent processes, sampled mid-run;
 * the CPU time per tick of each kind of process (agents, world, hub, router,
   monitor), which says where a tick's cost goes;
-* with --ceiling, the bare Zenoh ceiling: N Python processes that only
-  exchange one small message each per round, all to all (the N^2 deliveries
-  a lockstep tick needs, and nothing else), coordinated over a router.
+* with --ceiling, two bare Zenoh ceilings, no strategy and no validation:
+  N Python processes that only exchange one small message each per round,
+  all to all (the N^2 deliveries of a tick read directly), and the hub
+  pattern of a tick (coordinator -> each peer -> hub -> all peers ->
+  coordinator), read the way zswarm's processes read.
 
 Goals on the 2-core machine: >= 50 lockstep ticks/s at N = 50, and 10 Hz
 real-time with < 1 % late ticks at N = 50. Timings on a shared machine are
@@ -228,6 +230,103 @@ def ceiling(n: int, rounds: int) -> float:
         session.close()
 
 
+# The hub pattern of a lockstep tick with nothing else: a coordinator sends
+# each peer one message ("Obs"), each peer answers the hub ("State"), the hub
+# sends one message to all once it has N ("Bundle"), each peer then answers
+# the coordinator ("Cmd"). Every process reads on its main thread from ring
+# channels and runs Zenoh on one worker thread, as zswarm's processes do.
+HUB_PATTERN = r"""
+import os, struct, sys, json
+os.environ.setdefault("ZENOH_RUNTIME", sys.argv[4])
+import zenoh
+role, ep, arg = sys.argv[1], sys.argv[2], int(sys.argv[3])
+c = zenoh.Config()
+c.insert_json5("mode", '"client"')
+c.insert_json5("connect/endpoints", json.dumps([ep]))
+c.insert_json5("scouting/multicast/enabled", "false")
+c.insert_json5("transport/shared_memory/enabled", "false")
+s = zenoh.open(c)
+B = dict(congestion_control=zenoh.CongestionControl.BLOCK, priority=zenoh.Priority.INTERACTIVE_HIGH)
+rnd = lambda smp: struct.unpack("<q", smp.payload.to_bytes()[:8])[0]
+try:
+    if role == "peer":
+        obs = s.declare_subscriber(f"hp/obs/{arg}", zenoh.handlers.RingChannel(8))
+        bun = s.declare_subscriber("hp/bundle", zenoh.handlers.RingChannel(8))
+        st, cmd = s.declare_publisher(f"hp/st/{arg}", **B), s.declare_publisher(f"hp/cmd/{arg}", **B)
+        tok = s.liveliness().declare_token(f"hp/alive/{arg}")
+        while (r := rnd(obs.recv())) >= 0:
+            st.put(struct.pack("<q", r) + bytes(100))
+            while rnd(bun.recv()) != r:
+                pass
+            cmd.put(struct.pack("<q", r) + bytes(40))
+    else:
+        sts = s.declare_subscriber("hp/st/*", zenoh.handlers.RingChannel(4 * arg + 16))
+        pub = s.declare_publisher("hp/bundle", **B)
+        tok = s.liveliness().declare_token("hp/alive/hub")
+        got = {}
+        while (r := rnd(sts.recv())) >= 0:
+            got[r] = got.get(r, 0) + 1
+            if got[r] == arg:
+                pub.put(struct.pack("<q", r) + bytes(88 * arg))
+                del got[r]
+finally:
+    s.close()
+"""
+
+
+def hub_ceiling(n: int, rounds: int) -> float:
+    """Rounds/s of the bare hub pattern (see HUB_PATTERN) with N peers."""
+    import socket
+    import struct
+
+    import zenoh
+
+    from zswarm.net.node import ONE_THREAD_RUNTIME
+
+    with socket.socket() as sock:
+        sock.bind(("127.0.0.1", 0))
+        ep = f"tcp/127.0.0.1:{sock.getsockname()[1]}"
+    conf = zenoh.Config()
+    conf.insert_json5("mode", '"router"')
+    conf.insert_json5("listen/endpoints", json.dumps([ep]))
+    conf.insert_json5("scouting/multicast/enabled", "false")
+    session = zenoh.open(conf)
+    procs: list[subprocess.Popen[bytes]] = []
+    block: dict[str, Any] = {"congestion_control": zenoh.CongestionControl.BLOCK,
+                             "priority": zenoh.Priority.INTERACTIVE_HIGH}  # fmt: skip
+    try:
+        alive = session.liveliness().declare_subscriber("hp/alive/*", zenoh.handlers.FifoChannel(4 * n))
+        cmds = session.declare_subscriber("hp/cmd/*", zenoh.handlers.RingChannel(4 * n + 16))
+        obs = [session.declare_publisher(f"hp/obs/{i}", **block) for i in range(n)]
+        hub = session.declare_publisher("hp/st/stop", **block)
+        launch = [sys.executable, "-c", HUB_PATTERN]
+        procs = [subprocess.Popen([*launch, "hub", ep, str(n), ONE_THREAD_RUNTIME])]
+        procs += [subprocess.Popen([*launch, "peer", ep, str(i), ONE_THREAD_RUNTIME]) for i in range(n)]
+        for _ in range(n + 1):
+            alive.recv()
+        time.sleep(1.0)
+        began = time.monotonic()
+        for r in range(rounds):
+            for pub in obs:
+                pub.put(struct.pack("<q", r) + bytes(80))
+            done = 0
+            while done < n:
+                done += struct.unpack("<q", cmds.recv().payload.to_bytes()[:8])[0] == r
+        rate = rounds / (time.monotonic() - began)
+        for pub in obs:
+            pub.put(struct.pack("<q", -1))
+        hub.put(struct.pack("<q", -1))
+        return rate
+    finally:
+        for p in procs:
+            try:
+                p.wait(5)
+            except subprocess.TimeoutExpired:
+                p.terminate()
+                p.wait(5)
+        session.close()
+
+
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--quick", action="store_true", help="fewer ticks per run")
@@ -269,9 +368,12 @@ def main() -> int:
         per_agent = f"{c['agents'] / r['n']:>11.3f}" if "agents" in c else ""
         print(f"{r['name']:<24}{cells}{per_agent}")
     if args.ceiling:
-        print("\nbare Zenoh ceiling: N processes, one message each per round, all to all")
+        print("\nbare Zenoh ceilings (no strategy, no validation), rounds/s")
+        print(f"{'N':>5}{'all to all':>12}{'hub pattern':>13}")
         for n, rounds in ((10, 300), (25, 200), (50, 100)):
-            print(f"  N={n:<3} {ceiling(n, max(30, int(rounds * scale))):8.1f} rounds/s", flush=True)
+            a2a = ceiling(n, max(30, int(rounds * scale)))
+            hubbed = hub_ceiling(n, max(100, int(rounds * 10 * scale)))
+            print(f"{n:>5}{a2a:>12.1f}{hubbed:>13.1f}", flush=True)
     print("\ngoals: >= 50 lockstep ticks/s at N=50; < 1 % late ticks at 10 Hz, N=50")
     print("(real-time 'median ms' is the time until the last command of a tick arrived)")
     return 0

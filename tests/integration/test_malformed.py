@@ -96,3 +96,46 @@ def test_malformed_and_foreign_messages_are_counted_and_ignored(make_swarm, sess
     assert (summary["covered"], summary["engaged"]) == (ref.covered, ref.engaged)
     for name in ("world", *[f"agent{i}" for i in range(5)]):
         assert "Traceback" not in sw.procs.log(name)
+
+
+def test_through_the_hub_bad_states_and_forged_bundles_are_counted_and_ignored(  # type: ignore[no-untyped-def]
+    make_swarm, session, swarm
+) -> None:
+    params = Params.from_dict(RUN)
+    ref = engine.run(initial_world(params), params, params.steps, record=True)
+    assert ref.trace is not None
+    sw: Swarm = make_swarm(RUN)
+    sw.start(world_args=["--pace", "100"], monitor_args=["--positions"], hub=True)
+    wait_for(lambda: sw.last_t() >= 50, 30, "tick 50")
+
+    keys = wire.Keys(swarm)
+    none = (0.0, 0.0, wire.NONE_STAMP)
+    garbage = {
+        keys.state(1): [bad_state(x=(math.nan, 1.0)), bad_state(id=2)],  # the hub refuses these
+        keys.hub_states: [  # and every agent these
+            b"\xc1 not msgpack",
+            wire.Bundle.of(60, [wire.State(60, 1, (math.nan, 2.0), 2.0, False, none, none)]).encode(),
+            wire.Bundle.of(60, [wire.State(60, 7, (1.0, 2.0), 2.0, False, none, none)]).encode(),  # id >= N
+        ],
+    }
+    for key, payloads in garbage.items():
+        for raw in payloads:
+            session.put(key, raw, congestion_control=zenoh.CongestionControl.BLOCK)
+
+    def counted() -> dict[str, Any] | None:
+        tk = sw.ticks()
+        d = tk[-1].get("dropped", {}) if tk else {}
+        hub, agents = d.get("hub", {}), d.get("agents", {})
+        ok = hub.get("nonfinite") == 1 and hub.get("id") == 1
+        ok = ok and all(agents.get(why) == 5 for why in ("decode", "nonfinite", "id"))
+        return d if ok else None
+
+    wait_for(counted, 10, "the hub's and the agents' refusals to be counted")
+    summary = sw.wait_end(timeout=30)
+    tk = sw.ticks()
+    assert [r["t"] for r in tk] == list(range(params.steps))
+    for r in tk:
+        assert np.abs(np.array(r["x"]) - ref.trace.x[r["t"]]).max() <= 1e-9
+    assert (summary["covered"], summary["engaged"]) == (ref.covered, ref.engaged)
+    for name in ("hub", *[f"agent{i}" for i in range(5)]):
+        assert "Traceback" not in sw.procs.log(name)

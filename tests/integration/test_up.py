@@ -67,7 +67,6 @@ def test_up_stops_every_process_within_2s_on_a_signal(
         (["up", "--agents", "5", "--k", "10"], "k=10"),
         (["up", "--agents", "5", "--k", "2", "--rate", "0"], "--rate=0"),
         (["up", "--agents", "5", "--k", "2", "--swarm", "a/b"], "swarm id"),
-        (["up", "--agents", "5", "--k", "2", "--agent-nice", "-5"], "--agent-nice=-5"),
         (["agent", "--id", "7", "--agents", "5", "--k", "2"], "--id=7"),
         (["world", "--agents", "5", "--k", "2", "--lease-ms", "5"], "--lease-ms=5"),
         (["world", "--agents", "5", "--k", "2", "--policy", "sneaky"], "sneaky"),

@@ -19,7 +19,6 @@ from __future__ import annotations
 import argparse
 import contextlib
 import json
-import os
 import select
 import signal
 import subprocess
@@ -30,18 +29,12 @@ from typing import IO, Any
 
 from zswarm.net import node
 from zswarm.net.world_node import check_clock
-from zswarm.params import ParamError, Params, add_param_arguments, params_from_args
+from zswarm.params import Params, add_param_arguments, params_from_args
 
 STOP_SECONDS = 1.5  # SIGTERM grace before SIGKILL: the whole stop stays under 2 s
 # A live run's length when neither --ticks, --steps nor --config says: the
 # simulator's T = 100,000 would take hours at live tick rates.
 DEFAULT_TICKS = 3000
-# On one machine the agents yield the CPU to the processes every tick waits on
-# in turn (world, hub, router, monitor): with 50 agents at the same priority,
-# the world could wait tens of milliseconds for a core and close real-time
-# ticks late (measured at 10 Hz, N = 50: 2.8 % late ticks at niceness 0,
-# 0.4-0.5 % at 10; lockstep throughput is unchanged).
-AGENT_NICE = 10
 
 
 def configure(parser: argparse.ArgumentParser) -> None:
@@ -60,10 +53,6 @@ def configure(parser: argparse.ArgumentParser) -> None:
     run.add_argument(
         "--no-hub", action="store_true",
         help="agents read each other's states directly (N^2 messages a tick) instead of through a hub",
-    )  # fmt: skip
-    run.add_argument(
-        "--agent-nice", type=int, default=AGENT_NICE, metavar="N",
-        help=f"scheduling niceness of the agent processes, 0-19 (default {AGENT_NICE}; see the README)",
     )  # fmt: skip
     run.add_argument("--run-dir", metavar="DIR", help="where config and logs go (default runs/<timestamp>)")
     run.add_argument("--positions", action="store_true", help="log every agent's pose each tick")
@@ -104,7 +93,7 @@ class Children:
         self.procs: dict[str, subprocess.Popen[bytes]] = {}
 
     def start(
-        self, name: str, argv: list[str], stdout: int | IO[Any] | None = None, nice: int = 0
+        self, name: str, argv: list[str], stdout: int | IO[Any] | None = None
     ) -> subprocess.Popen[bytes]:
         with (self.run_dir / f"{name}.log").open("ab") as err:
             proc = subprocess.Popen(
@@ -112,11 +101,13 @@ class Children:
                 stdout=stdout if stdout is not None else err,
                 stderr=err,
                 stdin=subprocess.DEVNULL,
-                # Own session: a terminal's Ctrl-C reaches `up` alone, which
-                # then stops the children in order.
-                start_new_session=True,
-                # `up` has no threads and no Zenoh session, so this is safe.
-                preexec_fn=(lambda: os.nice(nice)) if nice else None,
+                # Own process group: a terminal's Ctrl-C reaches `up` alone,
+                # which then stops the children in order. Not a new session:
+                # Linux puts each session in its own scheduler autogroup, and
+                # 50 agents in 50 groups starved the world of the CPU at the
+                # wrong moments (real-time 10 Hz, N = 50: 1.5-3.5 % late
+                # ticks, against 0-0.2 % with every child in `up`'s group).
+                process_group=0,
             )
         self.procs[name] = proc
         return proc
@@ -181,8 +172,6 @@ def run(args: argparse.Namespace) -> int:
     else:
         fixed = {}
     params = params_from_args(args, **fixed)
-    if not 0 <= args.agent_nice <= 19:
-        raise ParamError(f"--agent-nice={args.agent_nice} is not allowed: a niceness in [0, 19]")
     args.wait_agents = None
     check_clock(args, params)
     node.check_zenoh_arguments(args)
@@ -229,7 +218,7 @@ def run(args: argparse.Namespace) -> int:
              "--start-timeout", str(args.start_timeout), *common],
         )  # fmt: skip
         for i in range(params.n_agents):
-            kids.start(f"agent{i}", ["agent", "--id", str(i), *agent_flags, *common], nice=args.agent_nice)
+            kids.start(f"agent{i}", ["agent", "--id", str(i), *agent_flags, *common])
         kids.record()
         mode = f"real-time at {args.rate} Hz" if args.rate else "lockstep"
         say(f"started world, monitor and {params.n_agents} agents ({mode}, {params.steps} ticks)")
