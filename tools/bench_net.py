@@ -178,11 +178,9 @@ finally:
 """
 
 
-def ceiling(n: int, rounds: int) -> float:
-    """All-to-all rounds/s of N bare Zenoh processes (see PEER)."""
-    import queue
+def loopback_router() -> tuple[Any, str]:
+    """A router session in this process on a free loopback port, and its endpoint."""
     import socket
-    import struct
 
     import zenoh
 
@@ -193,7 +191,17 @@ def ceiling(n: int, rounds: int) -> float:
     conf.insert_json5("mode", '"router"')
     conf.insert_json5("listen/endpoints", json.dumps([ep]))
     conf.insert_json5("scouting/multicast/enabled", "false")
-    session = zenoh.open(conf)
+    return zenoh.open(conf), ep
+
+
+def ceiling(n: int, rounds: int) -> float:
+    """All-to-all rounds/s of N bare Zenoh processes (see PEER)."""
+    import queue
+    import struct
+
+    import zenoh
+
+    session, ep = loopback_router()
     procs: list[subprocess.Popen[bytes]] = []
     try:
         q: queue.SimpleQueue[tuple[str, int]] = queue.SimpleQueue()
@@ -276,21 +284,13 @@ finally:
 
 def hub_ceiling(n: int, rounds: int) -> float:
     """Rounds/s of the bare hub pattern (see HUB_PATTERN) with N peers."""
-    import socket
     import struct
 
     import zenoh
 
     from zswarm.net.node import ONE_THREAD_RUNTIME
 
-    with socket.socket() as sock:
-        sock.bind(("127.0.0.1", 0))
-        ep = f"tcp/127.0.0.1:{sock.getsockname()[1]}"
-    conf = zenoh.Config()
-    conf.insert_json5("mode", '"router"')
-    conf.insert_json5("listen/endpoints", json.dumps([ep]))
-    conf.insert_json5("scouting/multicast/enabled", "false")
-    session = zenoh.open(conf)
+    session, ep = loopback_router()
     procs: list[subprocess.Popen[bytes]] = []
     block: dict[str, Any] = {"congestion_control": zenoh.CongestionControl.BLOCK,
                              "priority": zenoh.Priority.INTERACTIVE_HIGH}  # fmt: skip

@@ -1,10 +1,11 @@
 """`zswarm hub`: gathers each tick's agent states and republishes them as one Bundle.
 
 Why it exists: agents that read each other directly need N^2 deliveries a
-tick, and on one machine each costs a Python wake-up and a decode (at N = 50
-that capped the swarm near 8 lockstep ticks/s; bare Zenoh all-to-all, with
-no strategy at all, near 30 rounds/s). Through the hub a tick is N States
-in and one Bundle out, which the router fans out in Rust. The hub runs no
+tick, and on one machine each costs a Python wake-up and a decode (at
+N = 50 about 14 lockstep ticks/s read directly, against about 30-37
+through the hub; README "How a process reads its messages"). Through the
+hub a tick is N States in and one Bundle out, which the router fans out in
+Rust. The hub runs no
 strategy: each agent still picks its k nearest from the bundle, exactly
 the states it would have read directly, so decisions and parity are
 unchanged. It stands in for a shared broadcast medium; on real robots leave
