@@ -9,7 +9,9 @@ import pytest
 
 from zswarm.core.state import initial_agents, initial_world
 from zswarm.net import wire
-from zswarm.net.logic import AgentLogic, CandidateRows, WorldLogic
+from zswarm.net.agent_node import AgentNode
+from zswarm.net.hub_node import HubNode
+from zswarm.net.logic import AgentLogic, CandidateRows, StateStore, WorldLogic
 from zswarm.params import Params
 from zswarm.sim import engine
 
@@ -77,3 +79,65 @@ def test_the_world_clips_excessive_speeds_and_moves_silent_agents_by_zero() -> N
         np.isclose(np.hypot(*(world.x[0] - start[0])), P.v_agent) or world.x[0, 0] == P.arena - P.radius / 2
     )
     assert np.array_equal(world.x[1], start[1])
+
+
+def obs_for(i: int, t: int, joined: bool = False) -> tuple[str, str, bytes]:
+    o = wire.Obs(t=t, id=i, x=(1.0, 1.0), targets=(), roster=(0, 1), joined=joined, lockstep=True, wait=0.5)
+    return ("obs", wire.Keys("s").obs(i), o.encode())
+
+
+def bundle_item(t: int, ids: tuple[int, ...] = (1,)) -> tuple[str, str, bytes]:
+    none = (0.0, 0.0, wire.NONE_STAMP)
+    rows = [wire.State(t, i, (2.0, 2.0), 2.0, False, none, none) for i in ids]
+    return ("bundle", wire.Keys("s").hub_states, wire.Bundle.of(t, rows).encode())
+
+
+def test_far_future_states_and_bundles_are_refused_and_a_restarted_world_starts_clean() -> None:
+    p = Params(n_agents=2, k=1, arena=8.0, steps=10**6)
+    me = AgentNode(0, p, wire.Keys("s"), use_hub=True)
+    me.hub_alive = True
+    me.handle(obs_for(0, 10, joined=True))
+    # A valid-looking bundle of tick 10**6 would outrank every honest one.
+    me.handle(bundle_item(10**6))
+    assert me.drops.as_dict() == {"time": 1} and me.bundle is None
+    me.handle(bundle_item(10))
+    assert me.ready() and me.decide().t == 10
+    # Likewise a state from far ahead, read directly.
+    store = StateStore()
+    store.begin(10)
+    none = (0.0, 0.0, wire.NONE_STAMP)
+    with pytest.raises(wire.WireError, match="time"):
+        store.add(wire.State(10**6, 1, (2.0, 2.0), 2.0, False, none, none))
+    store.add(wire.State(12, 1, (2.0, 2.0), 2.0, False, none, none))
+    # A restarted world (tick 0 again): the old run's states and bundles go.
+    store.begin(0)
+    assert store.newest == {} and store.by_tick == {}
+    me.handle(obs_for(0, 0, joined=True))
+    assert me.bundle is None
+    me.handle(bundle_item(0))
+    assert me.ready()
+
+
+def test_the_hub_follows_the_worlds_rosters_even_after_a_forged_or_restarted_one() -> None:
+    p = Params(n_agents=2, k=1, arena=8.0, steps=10**6)
+    hub = HubNode(p, wire.Keys("s"))
+    keys = wire.Keys("s")
+    none = (0.0, 0.0, wire.NONE_STAMP)
+
+    def roster(t: int) -> tuple[str, str, bytes]:
+        return ("roster", keys.roster, wire.Roster(t, (0, 1), True, 0.5).encode())
+
+    def state(i: int, t: int) -> tuple[str, str, bytes]:
+        return ("state", keys.state(i), wire.State(t, i, (2.0, 2.0), 2.0, False, none, none).encode())
+
+    for item in (roster(5), state(0, 5), state(1, 5)):
+        hub.handle(item)
+    assert hub.missing() == 0 and hub.bundle().ids == [0, 1]
+    hub.handle(roster(10**6))  # forged: nothing will match it...
+    hub.handle(roster(6))  # ...until the world's next Roster replaces it
+    hub.handle(state(0, 6))
+    assert hub.roster is not None and hub.roster.t == 6 and hub.missing() == 1
+    hub.handle(roster(0))  # a restarted world
+    for item in (state(0, 0), state(1, 0)):
+        hub.handle(item)
+    assert hub.missing() == 0 and hub.bundle().t == 0 and hub.drops.total() == 0

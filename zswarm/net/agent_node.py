@@ -29,7 +29,7 @@ import argparse
 import time
 
 from zswarm.net import node, wire
-from zswarm.net.logic import STALE_TICKS, AgentLogic, CandidateRows, StateStore
+from zswarm.net.logic import FUTURE_TICKS, STALE_TICKS, AgentLogic, CandidateRows, StateStore
 from zswarm.params import ParamError, Params, add_param_arguments, params_from_args
 
 
@@ -53,7 +53,6 @@ class AgentNode:
         self.hub_alive = False
         self.logic = AgentLogic(agent_id, params)
         self.drops = wire.Drops()
-        self.inbox = node.Inbox()
         self.store = StateStore(skip=agent_id)
         self.bundle: wire.Bundle | None = None  # the newest the hub sent
         self.pending: wire.Obs | None = None
@@ -70,6 +69,8 @@ class AgentNode:
         obs = wire.decode_obs(raw, self.keys.obs_id(key), p.arena, p.n_agents, p.n_targets)
         if obs.t <= self.logic.t and not obs.joined:
             return None  # a duplicate or an old tick
+        if obs.t < self.logic.t:
+            self.bundle = None  # a restarted world: the old run's bundles outrank its own
         state = self.logic.observe(obs)
         self.pending, self.own = obs, state
         self.deadline = time.monotonic() + obs.wait
@@ -82,6 +83,9 @@ class AgentNode:
 
     def on_bundle(self, raw: bytes) -> None:
         b = wire.decode_bundle(raw, self.params.arena, self.params.n_agents)
+        if self.logic.t >= 0 and b.t > self.logic.t + FUTURE_TICKS:
+            # Kept, it would outrank every honest bundle to come.
+            raise wire.WireError("time", f"Bundle of tick {b.t} while this agent is at tick {self.logic.t}")
         if self.bundle is None or b.t >= self.bundle.t:
             self.bundle = b
 
@@ -96,17 +100,12 @@ class AgentNode:
         assert obs is not None
         return self.bundle_of_tick() is not None or self.store.missing(obs.roster) == 0
 
-    def missing(self) -> int:
-        obs = self.pending
-        assert obs is not None
-        return self.store.missing(obs.roster)
-
     def candidates(self) -> CandidateRows:
         obs, own, b = self.pending, self.own, self.bundle
         assert obs is not None and own is not None
         oldest = obs.t if obs.lockstep else obs.t - STALE_TICKS
         # Real time: without Bundle(t), the newest bundle still beats reading directly.
-        recent = not obs.lockstep and not self.reads_directly() and b is not None and b.t >= oldest
+        recent = not obs.lockstep and not self.reads_directly() and b is not None and oldest <= b.t <= obs.t
         if b is not None and (b.t == obs.t or recent):
             return CandidateRows.of_bundle(b, own, oldest)
         return CandidateRows.of_states([own, *self.store.gathered(obs.roster, obs.lockstep)])

@@ -63,7 +63,10 @@ class HubNode:
                 raise AssertionError(f"a departure event tagged {tag!r}")
             elif tag == "roster":
                 roster = wire.decode_roster(raw, p.n_agents)
-                if roster.t > self.store.t:
+                # Any other tick than the one being gathered: the next tick, or
+                # a restarted world's first. (A forged one costs one tick: the
+                # world's next Roster replaces it.)
+                if roster.t != self.store.t:
                     self.roster = roster
                     self.store.begin(roster.t)
                     self.deadline = time.monotonic() + roster.wait / 2

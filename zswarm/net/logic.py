@@ -33,7 +33,7 @@ from zswarm.core import one_agent as one
 from zswarm.core.state import NONE, initial_world
 from zswarm.core.step import StepFacts, Tally
 from zswarm.core.targets import contact_d2, coverage, move_targets, visible_targets
-from zswarm.net.wire import Bundle, Cmd, Obs, State
+from zswarm.net.wire import Bundle, Cmd, Obs, State, WireError
 from zswarm.params import Params
 
 # The world clips only clearly excessive speeds: rescaling a velocity the
@@ -144,18 +144,29 @@ class StateStore:
         self.gone: set[int] = set()  # agents whose latest liveliness event is a departure
 
     def add(self, st: State) -> None:
+        """Keep a state; one from further ahead than FUTURE_TICKS raises WireError('time')."""
         if st.id == self.skip:
             return
+        if self.t >= 0 and st.t > self.t + FUTURE_TICKS:
+            # As "newest" it would outrank every honest state of that agent to come.
+            raise WireError("time", f"State of tick {st.t} while this node is at tick {self.t}")
         prev = self.newest.get(st.id)
         if prev is None or st.t >= prev.t:
             self.newest[st.id] = st
-        if self.t <= st.t and (self.t < 0 or st.t <= self.t + FUTURE_TICKS):
+        if self.t <= st.t:
             self.by_tick.setdefault(st.t, {})[st.id] = st
             if len(self.by_tick) > FUTURE_TICKS + 1:
                 del self.by_tick[min(self.by_tick)]
 
     def begin(self, t: int) -> None:
-        """Gather for tick t from now on; forget older ticks."""
+        """Gather for tick t from now on; forget older ticks.
+
+        A tick before the current one means a restarted world: every state
+        kept is of the old run and goes (who has left is still known).
+        """
+        if t < self.t:
+            self.by_tick.clear()
+            self.newest.clear()
         self.t = t
         for old in [u for u in self.by_tick if u < t]:
             del self.by_tick[old]
