@@ -141,3 +141,18 @@ def test_the_hub_follows_the_worlds_rosters_even_after_a_forged_or_restarted_one
     for item in (state(0, 0), state(1, 0)):
         hub.handle(item)
     assert hub.missing() == 0 and hub.bundle().t == 0 and hub.drops.total() == 0
+
+
+def test_lockstep_decisions_and_bundles_without_every_state_are_counted_partial() -> None:
+    p = Params(n_agents=2, k=1, arena=8.0, steps=100)
+    me = AgentNode(0, p, wire.Keys("s"))
+    me.handle(obs_for(0, 3, joined=True))
+    assert not me.ready()  # agent 1's State(3) never came: the deadline passed
+    me.decide()
+    assert me.drops.as_dict() == {"partial": 1}
+    hub = HubNode(p, wire.Keys("s"))
+    hub.handle(("roster", wire.Keys("s").roster, wire.Roster(3, (0, 1), True, 0.5).encode()))
+    assert hub.bundle().ids == [] and hub.drops.as_dict() == {"partial": 1}
+    hub.handle(("roster", wire.Keys("s").roster, wire.Roster(4, (0, 1), False, 0.04).encode()))
+    hub.bundle()  # real time: acting on what there is is the rule, not a shortfall
+    assert hub.drops.as_dict() == {"partial": 1}

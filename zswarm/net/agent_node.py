@@ -111,9 +111,13 @@ class AgentNode:
         return CandidateRows.of_states([own, *self.store.gathered(obs.roster, obs.lockstep)])
 
     def decide(self) -> wire.Cmd:
-        assert self.pending is not None
+        obs = self.pending
+        assert obs is not None
+        if obs.lockstep and not self.ready():
+            missing = self.store.missing(obs.roster)
+            self.drops.partial(f"decided tick {obs.t} at the deadline without {missing} state(s)")
         rows = self.candidates()
-        t = self.pending.t
+        t = obs.t
         self.pending = None
         self.cmds += 1
         return self.logic.decide(t, rows)
@@ -199,7 +203,7 @@ def run(args: argparse.Namespace) -> int:
                 pub_stats.put(wire.Stats(f"agent/{args.id}", me.logic.t, me.drops.as_dict()).encode())
                 if me.drops.total() != reported:
                     reported = me.drops.total()
-                    node.log(name, f"refused {reported} message(s) so far; last: {me.drops.last}")
+                    node.log(name, f"refused or partial so far: {me.drops.as_dict()}; last: {me.drops.last}")
             # A newer Obs replaces a pending one (the world has moved on).
             got = obs_in.poll() if me.pending is not None else obs_in.recv(min(next_stats, now + 0.25))
             if got is not None:

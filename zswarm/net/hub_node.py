@@ -13,8 +13,9 @@ it out (it would be a single point of failure). Agents started with
 ``--hub`` read directly whenever no hub is alive.
 
 Per tick t the world's Roster(t) names the agents; the hub waits for State(t)
-of each not known to have left (liveliness), at most half of Roster.wait
-(agents wait the whole of it for the bundle), then publishes Bundle(t):
+of each not known to have left (liveliness), at most 0.8 of Roster.wait in
+lockstep and half of it in real time (agents wait the whole of it for the
+bundle), then publishes Bundle(t):
 
 * lockstep: the roster's states of tick t;
 * real time: the newest state of each roster agent, at most STALE_TICKS old.
@@ -69,7 +70,10 @@ class HubNode:
                 if roster.t != self.store.t:
                     self.roster = roster
                     self.store.begin(roster.t)
-                    self.deadline = time.monotonic() + roster.wait / 2
+                    # Agents wait Roster.wait for the bundle and then need time
+                    # to decide: lockstep waits as long as that allows; real
+                    # time, where each acts on the newest it has, half of it.
+                    self.deadline = time.monotonic() + roster.wait * (0.8 if roster.lockstep else 0.5)
             else:
                 self.store.add(wire.decode_state(raw, self.keys.agent_id(key, "state"), p.arena, p.n_agents))
         except wire.WireError as err:
@@ -85,6 +89,8 @@ class HubNode:
         assert roster is not None
         self.roster = None
         self.bundles += 1
+        if roster.lockstep and self.store.missing(roster.ids):
+            self.drops.partial(f"bundle of tick {roster.t} without {self.store.missing(roster.ids)} state(s)")
         return wire.Bundle.of(roster.t, self.store.gathered(roster.ids, roster.lockstep))
 
 
@@ -124,7 +130,8 @@ def run(args: argparse.Namespace) -> int:
                 pub_stats.put(wire.Stats("hub", hub.store.t, hub.drops.as_dict()).encode())
                 if hub.drops.total() != reported:
                     reported = hub.drops.total()
-                    node.log("hub", f"refused {reported} message(s) so far; last: {hub.drops.last}")
+                    counts = hub.drops.as_dict()
+                    node.log("hub", f"refused or partial so far: {counts}; last: {hub.drops.last}")
             if hub.roster is None:
                 # States that come before their tick's Roster wait in their channel.
                 got = rosters_in.recv(min(next_stats, now + 0.25))

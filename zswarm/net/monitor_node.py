@@ -10,7 +10,8 @@ tick logged up to its end. Records:
   roster), ``engaged``, ``duration_ms``, ``late`` (ids whose command was
   missing when the tick closed), ``mode``, ``dropped`` (refused messages:
   {"world": {...}, "agents": {...}, "hub": {...}, "monitor": {...}} by
-  reason, only when any), and with ``--positions`` the ``ids`` and poses ``x``;
+  reason, only when any; `wire.Drops` says what ``partial`` counts), and
+  with ``--positions`` the ``ids`` and poses ``x``;
 * ``{"event": "end", "ticks", "xi", "theta", "late_ticks", "late_pct"}``
   after the world's final tick; the monitor then exits.
 

@@ -159,7 +159,12 @@ def _parse_id(text: str, key: str) -> int:
 
 
 class Drops:
-    """Counts of refused messages by reason (what the monitor shows)."""
+    """Counts of refused messages by reason (what the monitor shows).
+
+    One more counter rides along, `partial`: lockstep decisions (agents) and
+    bundles (hub) made at their deadline without every roster state. Such a
+    tick still runs, but it is no longer the simulator's synchronous step.
+    """
 
     def __init__(self) -> None:
         self.counts: Counter[str] = Counter()
@@ -168,6 +173,10 @@ class Drops:
     def add(self, err: WireError) -> None:
         self.counts[err.reason] += 1
         self.last = str(err)
+
+    def partial(self, what: str) -> None:
+        self.counts["partial"] += 1
+        self.last = what
 
     def total(self) -> int:
         return sum(self.counts.values())
