@@ -221,7 +221,8 @@ def run(args: argparse.Namespace) -> int:
             kids.start(f"agent{i}", ["agent", "--id", str(i), *agent_flags, *common])
         kids.record()
         mode = f"real-time at {args.rate} Hz" if args.rate else "lockstep"
-        say(f"started world, monitor and {params.n_agents} agents ({mode}, {params.steps} ticks)")
+        hub_note = "" if args.no_hub else "hub, "
+        say(f"started {hub_note}world, monitor and {params.n_agents} agents ({mode}, {params.steps} ticks)")
         say("Ctrl-C stops every process")
         while world.poll() is None:
             p = kids.procs.get("router")
