@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import json
 import math
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from typing import Any
 
 import msgpack
@@ -44,13 +44,32 @@ def bad_state(**kw: object) -> bytes:
     return wire.State(**fields).encode()  # type: ignore[arg-type]
 
 
-def test_malformed_and_foreign_messages_are_counted_and_ignored(make_swarm, session, swarm) -> None:  # type: ignore[no-untyped-def]
+def started(
+    make_swarm: Callable[[dict[str, Any]], Swarm], hub: bool
+) -> tuple[Params, engine.EngineResult, Swarm]:
+    """The reference run, and the same swarm started and at tick 50."""
     params = Params.from_dict(RUN)
     ref = engine.run(initial_world(params), params, params.steps, record=True)
     assert ref.trace is not None
-    sw: Swarm = make_swarm(RUN)
-    sw.start(world_args=["--pace", "100"], monitor_args=["--positions"])
+    sw = make_swarm(RUN)
+    sw.start(world_args=["--pace", "100"], monitor_args=["--positions"], hub=hub)
     wait_for(lambda: sw.last_t() >= 50, 30, "tick 50")
+    return params, ref, sw
+
+
+def assert_is_the_simulators_run(
+    sw: Swarm, ref: engine.EngineResult, summary: dict[str, Any], params: Params
+) -> None:
+    assert ref.trace is not None
+    tk = sw.ticks()
+    assert [r["t"] for r in tk] == list(range(params.steps))
+    for r in tk:
+        assert np.abs(np.array(r["x"]) - ref.trace.x[r["t"]]).max() <= 1e-9
+    assert (summary["covered"], summary["engaged"]) == (ref.covered, ref.engaged)
+
+
+def test_malformed_and_foreign_messages_are_counted_and_ignored(make_swarm, session, swarm) -> None:  # type: ignore[no-untyped-def]
+    params, ref, sw = started(make_swarm, hub=False)
 
     keys, other = wire.Keys(swarm), wire.Keys(swarm + "x")
     garbage = {
@@ -89,11 +108,7 @@ def test_malformed_and_foreign_messages_are_counted_and_ignored(make_swarm, sess
     assert dropped["agents"]["decode"] == 5 + 1
     assert summary["dropped"] == {"nonfinite": 1}
     # Ignored: the run is exactly the simulator's, tick for tick.
-    tk = sw.ticks()
-    assert [r["t"] for r in tk] == list(range(params.steps))
-    for r in tk:
-        assert np.abs(np.array(r["x"]) - ref.trace.x[r["t"]]).max() <= 1e-9
-    assert (summary["covered"], summary["engaged"]) == (ref.covered, ref.engaged)
+    assert_is_the_simulators_run(sw, ref, summary, params)
     for name in ("world", *[f"agent{i}" for i in range(5)]):
         assert "Traceback" not in sw.procs.log(name)
 
@@ -101,12 +116,7 @@ def test_malformed_and_foreign_messages_are_counted_and_ignored(make_swarm, sess
 def test_through_the_hub_bad_states_and_forged_bundles_are_counted_and_ignored(  # type: ignore[no-untyped-def]
     make_swarm, session, swarm
 ) -> None:
-    params = Params.from_dict(RUN)
-    ref = engine.run(initial_world(params), params, params.steps, record=True)
-    assert ref.trace is not None
-    sw: Swarm = make_swarm(RUN)
-    sw.start(world_args=["--pace", "100"], monitor_args=["--positions"], hub=True)
-    wait_for(lambda: sw.last_t() >= 50, 30, "tick 50")
+    params, ref, sw = started(make_swarm, hub=True)
 
     keys = wire.Keys(swarm)
     none = (0.0, 0.0, wire.NONE_STAMP)
@@ -132,10 +142,6 @@ def test_through_the_hub_bad_states_and_forged_bundles_are_counted_and_ignored( 
 
     wait_for(counted, 10, "the hub's and the agents' refusals to be counted")
     summary = sw.wait_end(timeout=30)
-    tk = sw.ticks()
-    assert [r["t"] for r in tk] == list(range(params.steps))
-    for r in tk:
-        assert np.abs(np.array(r["x"]) - ref.trace.x[r["t"]]).max() <= 1e-9
-    assert (summary["covered"], summary["engaged"]) == (ref.covered, ref.engaged)
+    assert_is_the_simulators_run(sw, ref, summary, params)
     for name in ("hub", *[f"agent{i}" for i in range(5)]):
         assert "Traceback" not in sw.procs.log(name)

@@ -39,7 +39,7 @@ def configure(parser: argparse.ArgumentParser) -> None:
         "--hub", action="store_true",
         help="read the others' states from the hub's bundle while a hub is alive (one machine)",
     )  # fmt: skip
-    parser.add_argument("--stats-period", type=float, default=1.0, help="seconds between counter reports")
+    node.add_stats_argument(parser)
     node.add_zenoh_arguments(parser)
     add_param_arguments(parser)
 
@@ -146,8 +146,7 @@ def run(args: argparse.Namespace) -> int:
     params = params_from_args(args)
     if not 0 <= args.id < params.n_agents:
         raise ParamError(f"--id={args.id} is not allowed: an agent id in [0, N) = [0, {params.n_agents})")
-    if not 0.05 <= args.stats_period <= 3600:
-        raise ParamError(f"--stats-period={args.stats_period} is not allowed: seconds in [0.05, 3600]")
+    node.check_stats_period(args)
     node.check_zenoh_arguments(args)
     keys = wire.Keys(args.swarm)
     me = AgentNode(args.id, params, keys, use_hub=args.hub)
@@ -186,26 +185,22 @@ def run(args: argparse.Namespace) -> int:
         follow_hub()
         pub_state = session.declare_publisher(keys.state(args.id), **node.RELIABLE)
         pub_cmd = session.declare_publisher(keys.cmd(args.id), **node.RELIABLE)
-        pub_stats = session.declare_publisher(keys.stats(args.id), **node.STATS)
+        stats = node.CounterReport(
+            name, f"agent/{args.id}", session.declare_publisher(keys.stats(args.id), **node.STATS), me.drops,
+            args.stats_period,
+        )  # fmt: skip
         # Declared last: whoever sees the token can rely on the subscriptions.
         held.append(session.liveliness().declare_token(keys.agent_alive(args.id)))
         node.log(name, f"up on swarm {args.swarm!r}, prefix {keys.agent_prefix(args.id)}")
-        next_stats = time.monotonic() + args.stats_period
-        reported = 0
         while True:
             watch.check()
             for item in events.drain():
                 me.handle(item)
             follow_hub()
             now = time.monotonic()
-            if now >= next_stats:
-                next_stats = now + args.stats_period
-                pub_stats.put(wire.Stats(f"agent/{args.id}", me.logic.t, me.drops.as_dict()).encode())
-                if me.drops.total() != reported:
-                    reported = me.drops.total()
-                    node.log(name, f"refused or partial so far: {me.drops.as_dict()}; last: {me.drops.last}")
+            stats.report_if_due(now, me.logic.t)
             # A newer Obs replaces a pending one (the world has moved on).
-            got = obs_in.poll() if me.pending is not None else obs_in.recv(min(next_stats, now + 0.25))
+            got = obs_in.poll() if me.pending is not None else obs_in.recv(min(stats.due, now + 0.25))
             if got is not None:
                 state = me.handle(("obs", *got))
                 if state is not None:
@@ -217,7 +212,7 @@ def run(args: argparse.Namespace) -> int:
                 continue
             source = bundles_in if states_in is None else states_in
             assert source is not None
-            got = source.recv(min(me.deadline, next_stats))
+            got = source.recv(min(me.deadline, stats.due))
             if got is not None:
                 me.handle(("bundle" if source is bundles_in else "state", *got))
     except KeyboardInterrupt:

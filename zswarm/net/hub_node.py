@@ -33,11 +33,11 @@ import time
 
 from zswarm.net import node, wire
 from zswarm.net.logic import StateStore
-from zswarm.params import ParamError, Params, add_param_arguments, params_from_args
+from zswarm.params import Params, add_param_arguments, params_from_args
 
 
 def configure(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("--stats-period", type=float, default=1.0, help="seconds between counter reports")
+    node.add_stats_argument(parser)
     node.add_zenoh_arguments(parser)
     add_param_arguments(parser)
 
@@ -96,8 +96,7 @@ class HubNode:
 
 def run(args: argparse.Namespace) -> int:
     params = params_from_args(args)
-    if not 0.05 <= args.stats_period <= 3600:
-        raise ParamError(f"--stats-period={args.stats_period} is not allowed: seconds in [0.05, 3600]")
+    node.check_stats_period(args)
     node.check_zenoh_arguments(args)
     keys = wire.Keys(args.swarm)
     hub = HubNode(params, keys)
@@ -115,33 +114,26 @@ def run(args: argparse.Namespace) -> int:
         rosters_in = node.Channel(session, keys.roster, waker, 4)
         pub_bundle = session.declare_publisher(keys.hub_states, **node.RELIABLE)
         pub_stats = session.declare_publisher(keys.hub_stats, **node.STATS)
+        stats = node.CounterReport("hub", "hub", pub_stats, hub.drops, args.stats_period)
         held.append(session.liveliness().declare_token(keys.hub_alive))
         print(f"ready hub of swarm {args.swarm}", flush=True)
         node.log("hub", f"up on swarm {args.swarm!r}")
-        next_stats = time.monotonic() + args.stats_period
-        reported = 0
         while True:
             watch.check()
             for item in events.drain():
                 hub.handle(item)
             now = time.monotonic()
-            if now >= next_stats:
-                next_stats = now + args.stats_period
-                pub_stats.put(wire.Stats("hub", hub.store.t, hub.drops.as_dict()).encode())
-                if hub.drops.total() != reported:
-                    reported = hub.drops.total()
-                    counts = hub.drops.as_dict()
-                    node.log("hub", f"refused or partial so far: {counts}; last: {hub.drops.last}")
+            stats.report_if_due(now, hub.store.t)
             if hub.roster is None:
                 # States that come before their tick's Roster wait in their channel.
-                got = rosters_in.recv(min(next_stats, now + 0.25))
+                got = rosters_in.recv(min(stats.due, now + 0.25))
                 if got is not None:
                     hub.handle(("roster", *got))
                 continue
             if hub.missing() == 0 or now >= hub.deadline:
                 pub_bundle.put(hub.bundle().encode())
                 continue
-            got = states_in.recv(min(hub.deadline, next_stats))
+            got = states_in.recv(min(hub.deadline, stats.due))
             if got is not None:
                 hub.handle(("state", *got))
     except KeyboardInterrupt:

@@ -386,6 +386,36 @@ class Channel:
         self._wake.undeclare()
 
 
+def add_stats_argument(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--stats-period", type=float, default=1.0, help="seconds between counter reports")
+
+
+def check_stats_period(args: argparse.Namespace) -> None:
+    if not 0.05 <= args.stats_period <= 3600:
+        raise ParamError(f"--stats-period={args.stats_period} is not allowed: seconds in [0.05, 3600]")
+
+
+class CounterReport:
+    """A process's counters (`wire.Drops`) on its stats key every `period`
+    seconds, and a log line whenever they have grown since the last one."""
+
+    def __init__(self, name: str, source: str, publisher: zenoh.Publisher, drops: wire.Drops,
+                 period: float) -> None:  # fmt: skip
+        self.name, self.source, self.publisher, self.drops = name, source, publisher, drops
+        self.period = period
+        self.due = time.monotonic() + period  # the next report
+        self._logged = 0
+
+    def report_if_due(self, now: float, t: int) -> None:
+        if now < self.due:
+            return
+        self.due = now + self.period
+        self.publisher.put(wire.Stats(self.source, t, self.drops.as_dict()).encode())
+        if self.drops.total() != self._logged:
+            self._logged = self.drops.total()
+            log(self.name, f"refused or partial so far: {self.drops.as_dict()}; last: {self.drops.last}")
+
+
 def log(name: str, text: str) -> None:
     """One line on stderr (per-process logs under `zswarm up`)."""
     stamp = time.strftime("%H:%M:%S")

@@ -68,8 +68,6 @@ NONE_STAMP = -(2**62)
 _SWARM_RE = re.compile(r"[A-Za-z0-9_-]{1,64}")
 _ID_RE = re.compile(r"0|[1-9][0-9]{0,8}")
 
-REASONS = ("decode", "version", "kind", "shape", "nonfinite", "arena", "id", "key", "time")
-
 
 class WireError(ValueError):
     """An incoming message or key that is refused; `reason` names the counter."""
