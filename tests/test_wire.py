@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+import struct
 from typing import Any
 
 import msgpack
@@ -228,10 +229,10 @@ def bundle(states: list[wire.State] | None = None, t: int = 7) -> wire.Bundle:
 
 
 def bundle_raw(b: wire.Bundle, **columns: bytes) -> bytes:
-    """b's encoding with some of its raw columns ("ints", "floats", "s") replaced."""
+    """b's encoding with some of its raw columns ("ints", "floats") replaced."""
     m = msgpack.unpackb(b.encode())
     for name, raw in columns.items():
-        m[{"ints": 4, "floats": 5, "s": 6}[name]] = raw
+        m[{"ints": 4, "floats": 5}[name]] = raw
     return bytes(msgpack.packb(m, use_bin_type=True))
 
 
@@ -255,22 +256,30 @@ def test_bad_rosters_are_refused() -> None:
 def test_bad_bundles_are_refused_whole_with_a_reason() -> None:
     b = bundle()
     floats = msgpack.unpackb(b.encode())[5]
-    too_many = bytes(msgpack.packb([wire.VERSION, wire.BUNDLE, 7, N + 1, b"", b"", b""]))
+    too_many = bytes(msgpack.packb([wire.VERSION, wire.BUNDLE, 7, N + 1, b"", b""]))
+    descending = struct.pack("<6q", 3, 7, 6, 1, 7, 6)  # rows (id, tick, stamp)
+    empty_slot = bundle([state(offer=(0.0, 0.0, EMPTY))])
+    empty_outside = struct.pack("<4d", 1.0, 2.0, 0.0, L + 1)  # the empty slot's point beyond L
     cases = {
         "rows beyond N": (too_many, "shape"),
         "short column": (bundle_raw(b, floats=floats[:-8]), "shape"),
-        "flag not 0/1": (bundle_raw(b, s=b"\x00\x02\x01"), "shape"),
+        "ints not bytes": (bundle_raw(b, ints="abc"), "shape"),  # type: ignore[arg-type]
         "ids not ascending": (bundle([state(id=3), state(id=3)]).encode(), "id"),
+        "ids descending": (bundle_raw(bundle([state(id=3), state(id=1)]), ints=descending), "id"),
         "id outside N": (bundle([state(id=N)]).encode(), "id"),
         "row tick after t": (bundle([state(t=8)]).encode(), "time"),
-        "NaN": (bundle([state(a_r=math.nan)]).encode(), "nonfinite"),
+        "NaN": (bundle([state(offer=(math.nan, 4.0, 6))]).encode(), "nonfinite"),
         "infinity": (bundle([state(x=(math.inf, 1.0))]).encode(), "nonfinite"),
         "pose outside": (bundle([state(x=(1.0, L + 1))]).encode(), "arena"),
+        "pose below 0": (bundle([state(x=(-0.5, 1.0))]).encode(), "arena"),
         "stamp after its tick": (bundle([state(offer=(3.0, 4.0, 8))]).encode(), "time"),
-        "sighting outside": (bundle([state(own=(-1.0, 4.0, 6))]).encode(), "arena"),
+        "stamp negative": (bundle([state(offer=(3.0, 4.0, -3))]).encode(), "time"),
+        "memory outside": (bundle([state(offer=(-1.0, 4.0, 6))]).encode(), "arena"),
+        "empty slot's point outside": (bundle_raw(empty_slot, floats=empty_outside), "arena"),
         "another kind": (state().encode(), "kind"),
     }
     for what, (raw, why) in cases.items():
         assert reason(wire.decode_bundle, raw, L, N) == why, what
-    # An empty slot's point means nothing: it may lie anywhere (finite).
-    assert wire.decode_bundle(bundle([state(own=(-5.0, 99.0, EMPTY))]).encode(), L, N).own_t == [EMPTY]
+    # The hub sends an empty slot's point (meaningless, so any finite one in a State) as (0, 0).
+    empty = wire.decode_bundle(bundle([state(offer=(-5.0, 99.0, EMPTY))]).encode(), L, N)
+    assert empty.offer_t == [EMPTY] and empty.offer_p == [(0.0, 0.0)]

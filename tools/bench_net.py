@@ -134,6 +134,7 @@ def run_up(n: int, ticks: int, flags: list[str], workdir: Path, name: str) -> di
         "seconds": summary["seconds"],
         "rate": summary["ticks"] / summary["seconds"],
         "late_pct": summary["late_pct"],
+        "stretched_pct": 100.0 * summary.get("stretched_ticks", 0) / max(summary["ticks"], 1),
         "median_ms": statistics.median(durations),
         "p99_ms": durations[min(len(durations) - 1, int(0.99 * len(durations)))],
         "rss_mib": statistics.median(rss) if rss else float("nan"),
@@ -349,14 +350,15 @@ def main() -> int:
             rows.append(run_up(n, ticks, flags, Path(tmp), name))
     print(f"\nzswarm distributed runtime on {os.cpu_count()} cores")
     head = (
-        f"{'run':<24}{'ticks':>7}{'ticks/s':>9}{'late %':>8}{'median ms':>11}"
+        f"{'run':<24}{'ticks':>7}{'ticks/s':>9}{'late %':>8}{'stretched %':>13}{'median ms':>11}"
         f"{'p99 ms':>9}{'agent RSS MiB':>15}{'load':>6}"
     )
     print(head)
     print("-" * len(head))
     for r in rows:
         print(
-            f"{r['name']:<24}{r['ticks']:>7}{r['rate']:>9.1f}{r['late_pct']:>8.2f}{r['median_ms']:>11.2f}"
+            f"{r['name']:<24}{r['ticks']:>7}{r['rate']:>9.1f}{r['late_pct']:>8.2f}{r['stretched_pct']:>13.2f}"
+            f"{r['median_ms']:>11.2f}"
             f"{r['p99_ms']:>9.2f}{r['rss_mib']:>15.1f}{r['load']:>6.1f}"
         )
     print("\nCPU per tick (ms, all processes of a kind, from 20 % to 80 % of each run)")
@@ -375,7 +377,8 @@ def main() -> int:
             hubbed = hub_ceiling(n, max(100, int(rounds * 10 * scale)))
             print(f"{n:>5}{a2a:>12.1f}{hubbed:>13.1f}", flush=True)
     print("\ngoals: >= 50 lockstep ticks/s at N=50; < 1 % late ticks at 10 Hz, N=50")
-    print("(real-time 'median ms' is the time until the last command of a tick arrived)")
+    print("('median ms' and 'p99 ms': tick durations, which in real time are the period; 'stretched %':")
+    print(" real-time ticks the world opened late and lengthened to give agents 0.9 of a period)")
     return 0
 
 

@@ -16,7 +16,7 @@ import subprocess
 import sys
 import time
 import uuid
-from collections.abc import Callable, Iterator
+from collections.abc import Callable, Iterator, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -195,7 +195,7 @@ class Swarm:
         assert line.startswith("ready"), f"hub did not start: {line!r} {self.procs.log('hub')}"
 
     def start(
-        self, world_args: list[str] = (), monitor_args: list[str] = (), hub: bool = False  # type: ignore[assignment]
+        self, world_args: Sequence[str] = (), monitor_args: Sequence[str] = (), hub: bool = False
     ) -> None:
         """Monitor, world, then (with `hub`, after a hub reading for them) the agents."""
         self.hub = hub

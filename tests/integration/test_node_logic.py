@@ -12,6 +12,7 @@ from zswarm.net import wire
 from zswarm.net.agent_node import AgentNode
 from zswarm.net.hub_node import HubNode
 from zswarm.net.logic import AgentLogic, CandidateRows, StateStore, WorldLogic
+from zswarm.net.world_node import Schedule
 from zswarm.params import Params
 from zswarm.sim import engine
 
@@ -156,3 +157,36 @@ def test_lockstep_decisions_and_bundles_without_every_state_are_counted_partial(
     hub.handle(("roster", wire.Keys("s").roster, wire.Roster(4, (0, 1), False, 0.04).encode()))
     hub.bundle()  # real time: acting on what there is is the rule, not a shortfall
     assert hub.drops.as_dict() == {"partial": 1}
+
+
+def test_realtime_ticks_close_on_schedule_but_give_agents_a_window_after_a_late_opening() -> None:
+    # Binary fractions, so that every close is exact.
+    sch = Schedule(period=1.0, start=0.0, min_window=0.875)
+    # On time: the Obs go out just after each scheduled opening.
+    assert [sch.close(obs_sent=k + 0.001) for k in range(3)] == [1.0, 2.0, 3.0]
+    assert sch.stretched == 0
+    # Tick 3 should open at 3.0 but the world woke 0.375 late: the tick closes
+    # 0.875 after its Obs went out, and the next ones catch up by 0.125 each.
+    closes = [sch.close(obs_sent=3.375)]
+    for _ in range(3):
+        sch.closed(closes[-1])
+        closes.append(sch.close(obs_sent=closes[-1]))
+    assert closes == [4.25, 5.125, 6.0, 7.0]
+    assert sch.stretched == 2
+    # More than a period behind, the schedule restarts from there instead of bursting.
+    sch.closed(9.5)
+    assert sch.close(obs_sent=9.5) == 10.5
+
+
+def test_candidates_from_a_real_time_bundle_are_its_recent_rows_with_the_agents_own_state() -> None:
+    def st(i: int, t: int) -> wire.State:
+        return wire.State(t, i, (1.0 + i, 2.0), 2.0, False, (0.0, 0.0, -(2**62)), (3.0, 1.0 + i, t - 1))
+
+    bundle = wire.Bundle.of(9, [st(0, 9), st(2, 3), st(4, 8), st(5, 9)])
+    for me in (4, 3):  # in the bundle (its row is replaced) or not (its row is inserted)
+        own = st(me, 10)
+        rows = CandidateRows.of_bundle(bundle, own, oldest=5)  # agent 2's row is too old
+        assert rows == CandidateRows.of_states([st(0, 9), st(5, 9), own] + ([] if me == 4 else [st(4, 8)]))
+        everything = CandidateRows.of_bundle(bundle, own, oldest=0)
+        assert everything.ids == sorted({0, 2, 4, 5, me})
+        assert everything.share_t[everything.ids.index(me)] == 9

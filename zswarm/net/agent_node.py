@@ -17,8 +17,14 @@ Gathering, per tick t:
 * lockstep Obs: wait for State(t) of every roster agent not known to have
   left (liveliness), or for Bundle(t), at most `Obs.wait` seconds; decide on
   the states of tick t only (the synchronous snapshot of the simulator);
-* real-time Obs: wait likewise, then decide on the newest state of each
-  roster agent (at most STALE_TICKS old): each acts on the newest it has.
+* real-time Obs (wait 0): decide at once, on the newest state of each roster
+  agent already here (normally of tick t - 1, at most STALE_TICKS old): each
+  acts on the newest it has. Waiting for the tick's states would put a
+  second round trip (agent -> hub -> agent) on every command's path, and on
+  a loaded machine that round trip's latency tail is what made ticks late
+  (README "Clocks and membership"). Between Obs the agent does not wake for
+  states or bundles: they wait in their channel and are taken, newest
+  first kept, when the next Obs comes.
 If Obs(t+1) arrives before the decision for t, the decision for t is skipped
 (the world has moved on) and the agent acts on t+1.
 """
@@ -207,14 +213,18 @@ def run(args: argparse.Namespace) -> int:
                     pub_state.put(state.encode())
             if me.pending is None:
                 continue
+            source = bundles_in if states_in is None else states_in
+            assert source is not None
+            tag = "bundle" if source is bundles_in else "state"
+            # What is already here first: in real time that is all there is.
+            while not me.ready() and (got := source.poll()) is not None:
+                me.handle((tag, *got))
             if me.ready() or time.monotonic() >= me.deadline:
                 pub_cmd.put(me.decide().encode())
                 continue
-            source = bundles_in if states_in is None else states_in
-            assert source is not None
             got = source.recv(min(me.deadline, stats.due))
             if got is not None:
-                me.handle(("bundle" if source is bundles_in else "state", *got))
+                me.handle((tag, *got))
     except KeyboardInterrupt:
         return 130
     finally:

@@ -13,12 +13,13 @@ it out (it would be a single point of failure). Agents started with
 ``--hub`` read directly whenever no hub is alive.
 
 Per tick t the world's Roster(t) names the agents; the hub waits for State(t)
-of each not known to have left (liveliness), at most 0.8 of Roster.wait in
-lockstep and half of it in real time (agents wait the whole of it for the
-bundle), then publishes Bundle(t):
+of each not known to have left (liveliness), at most Roster.wait seconds
+(the world sets it: in lockstep less than the agents wait for the bundle,
+in real time half a period), then publishes Bundle(t):
 
-* lockstep: the roster's states of tick t;
-* real time: the newest state of each roster agent, at most STALE_TICKS old.
+* lockstep: the roster's states of tick t, which agents decide tick t on;
+* real time: the newest state of each roster agent, at most STALE_TICKS old,
+  which agents decide tick t + 1 on.
 
 Every State is validated like an agent would (`wire.decode_state`, the id
 must match the key); refused ones are counted and published on
@@ -70,10 +71,7 @@ class HubNode:
                 if roster.t != self.store.t:
                     self.roster = roster
                     self.store.begin(roster.t)
-                    # Agents wait Roster.wait for the bundle and then need time
-                    # to decide: lockstep waits as long as that allows; real
-                    # time, where each acts on the newest it has, half of it.
-                    self.deadline = time.monotonic() + roster.wait * (0.8 if roster.lockstep else 0.5)
+                    self.deadline = time.monotonic() + roster.wait
             else:
                 self.store.add(wire.decode_state(raw, self.keys.agent_id(key, "state"), p.arena, p.n_agents))
         except wire.WireError as err:

@@ -111,20 +111,26 @@ class CandidateRows:
     @classmethod
     def of_bundle(cls, bundle: Bundle, own: State, oldest: int) -> CandidateRows:
         """The bundle's rows of tick `oldest` or newer, with `own` in place of its own row."""
-        out = cls([], [], [], [])
         me = own.id
         b = bundle
-        for i, tk, x, p, st in zip(b.ids, b.ticks, b.x, b.offer_p, b.offer_t, strict=True):
-            if i != me and tk >= oldest:
-                out.ids.append(i)
-                out.x.append(x)
-                out.share_p.append(p)
-                out.share_t.append(st)
+        if not b.ticks or min(b.ticks) >= oldest:  # every row (always in lockstep): copies, in C
+            out = cls(b.ids.copy(), b.x.copy(), b.offer_p.copy(), b.offer_t.copy())
+        else:
+            out = cls([], [], [], [])
+            for i, tk, x, p, st in zip(b.ids, b.ticks, b.x, b.offer_p, b.offer_t, strict=True):
+                if tk >= oldest:
+                    out.ids.append(i)
+                    out.x.append(x)
+                    out.share_p.append(p)
+                    out.share_t.append(st)
         q = bisect.bisect_left(out.ids, me)
-        out.ids.insert(q, me)
-        out.x.insert(q, own.x)
-        out.share_p.insert(q, own.offer[:2])
-        out.share_t.insert(q, own.offer[2])
+        if q < len(out.ids) and out.ids[q] == me:  # its own row: replaced by the local copy
+            out.x[q], out.share_p[q], out.share_t[q] = own.x, own.offer[:2], own.offer[2]
+        else:
+            out.ids.insert(q, me)
+            out.x.insert(q, own.x)
+            out.share_p.insert(q, own.offer[:2])
+            out.share_t.insert(q, own.offer[2])
         return out
 
 

@@ -252,6 +252,7 @@ def run(args: argparse.Namespace) -> int:
         f"done: {summary['ticks']} ticks in {summary['seconds']:.1f} s; "
         f"Xi = {summary['xi']:.6f}, Theta = {summary['theta']:.6f}, "
         f"late ticks {summary['late_ticks']} ({summary['late_pct']:.2f} %)"
+        + (f", stretched ticks {summary['stretched_ticks']}" if "stretched_ticks" in summary else "")
     )
     say(f"log: {log_path}")
     return 0

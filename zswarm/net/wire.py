@@ -42,6 +42,7 @@ from __future__ import annotations
 import array
 import itertools
 import math
+import operator
 import re
 import struct
 import sys
@@ -284,7 +285,8 @@ class Obs:
     targets: (target index, y0, y1) of the targets within rho of it only.
     roster: the agents whose State of tick t the world expects (its live set);
     joined: the agent (re)joins now and starts from the initial memory;
-    lockstep: decide only on states of tick t; wait: seconds to wait for them.
+    lockstep: decide only on states of tick t; wait: seconds to wait for the
+    tick's states (0 in real time: decide at once on the newest held).
     """
 
     t: int
@@ -514,7 +516,8 @@ def decode_stats(raw: bytes, key_source: str) -> Stats:
 class Roster:
     """The world's opening of tick t, for the hub: whose states to gather.
 
-    ids: the agents sent Obs(t); lockstep and wait: as in their Obs.
+    ids: the agents sent Obs(t); lockstep: as in their Obs; wait: seconds the
+    hub may wait for their states before it publishes Bundle(t).
     """
 
     t: int
@@ -536,11 +539,10 @@ def decode_roster(raw: bytes, n_agents: int) -> Roster:
     return Roster(t, ids, _bool(m[4], "lockstep"), wait)
 
 
-# A Bundle's columns: int64 (id, tick, own stamp, offer stamp) and float64
-# (x0, x1, a_r, own p0, own p1, offer p0, offer p1) per row, little-endian,
-# and one byte (0 or 1) of tracking state per row.
-_BUNDLE_INTS, _BUNDLE_FLOATS = 4, 7
-_INTS_ROW, _FLOATS_ROW = struct.Struct("<4q"), struct.Struct("<7d")
+# A Bundle's columns, little-endian: int64 (id, tick, offer stamp) and
+# float64 (x0, x1, offer p0, offer p1) per row.
+_BUNDLE_INTS, _BUNDLE_FLOATS = 3, 4
+_INTS_ROW, _FLOATS_ROW = struct.Struct("<3q"), struct.Struct("<4d")
 _BIG_ENDIAN = sys.byteorder == "big"
 Pair = tuple[float, float]
 
@@ -549,22 +551,22 @@ Pair = tuple[float, float]
 class Bundle:
     """The hub's republication, at tick t, of the states it gathered.
 
-    One row per agent, ascending ids, each the fields of that agent's State
+    One row per agent, ascending ids, with what another agent's decision
+    reads of its State (steps 4-5): its pose and the memory it offers
     (`ticks` holds each State's own t: t itself in lockstep, the newest one
-    in real time). Columns are plain lists: an agent decodes the whole bundle
-    with a few C-level array operations (`array.array`), and its one-agent
-    step takes Python floats. (numpy columns cost more: a process woken for
-    each message pays for every library it touches.)
+    in real time). An empty slot's point means nothing and is sent as (0, 0).
+    The rest of a State (a_r, S, own sighting) is only ever used by the agent
+    itself, so the hub leaves it out: less to send and to check. Columns are
+    plain lists: an agent decodes the whole bundle with a
+    few C-level array operations (`array.array`), and its one-agent step
+    takes Python floats. (numpy columns cost more: a process woken for each
+    message pays for every library it touches.)
     """
 
     t: int
     ids: list[int]
     ticks: list[int]
     x: list[Pair]
-    a_r: list[float]
-    s: list[bool]
-    own_p: list[Pair]
-    own_t: list[int]
     offer_p: list[Pair]
     offer_t: list[int]
 
@@ -573,22 +575,21 @@ class Bundle:
         """The bundle of these (already validated) states, sorted by id."""
         rows = sorted(states, key=lambda st: st.id)
         return cls(
-            t, [st.id for st in rows], [st.t for st in rows], [st.x for st in rows], [st.a_r for st in rows],
-            [st.s for st in rows], [st.own[:2] for st in rows], [st.own[2] for st in rows],
-            [st.offer[:2] for st in rows], [st.offer[2] for st in rows],
+            t, [st.id for st in rows], [st.t for st in rows], [st.x for st in rows],
+            [st.offer[:2] if st.offer[2] != NONE_STAMP else (0.0, 0.0) for st in rows],
+            [st.offer[2] for st in rows],
         )  # fmt: skip
 
     def __len__(self) -> int:
         return len(self.ids)
 
     def encode(self) -> bytes:
-        rows = zip(self.ids, self.ticks, self.own_t, self.offer_t, strict=True)
+        rows = zip(self.ids, self.ticks, self.offer_t, strict=True)
         ints = b"".join(_INTS_ROW.pack(*r) for r in rows)
         floats = b"".join(
-            _FLOATS_ROW.pack(x[0], x[1], a, o[0], o[1], f[0], f[1])
-            for x, a, o, f in zip(self.x, self.a_r, self.own_p, self.offer_p, strict=True)
+            _FLOATS_ROW.pack(x[0], x[1], f[0], f[1]) for x, f in zip(self.x, self.offer_p, strict=True)
         )
-        return _pack([VERSION, BUNDLE, self.t, len(self.ids), ints, floats, bytes(map(int, self.s))])
+        return _pack([VERSION, BUNDLE, self.t, len(self.ids), ints, floats])
 
 
 def _column(raw: bytes, code: str) -> array.array[Any]:
@@ -599,47 +600,42 @@ def _column(raw: bytes, code: str) -> array.array[Any]:
     return col
 
 
-def _memory_fault(p0: array.array[float], p1: array.array[float], stamps: array.array[int],
-                  ticks: array.array[int], arena: float) -> str | None:  # fmt: skip
-    """Why a column of memory slots is wrong (None when every slot is right)."""
-    for s, tk, a, b in zip(stamps, ticks, p0, p1, strict=True):
-        if s != NONE_STAMP and not (0 <= s <= tk and 0.0 <= a <= arena and 0.0 <= b <= arena):
-            return "time" if not 0 <= s <= tk else "arena"
-    return None
-
-
 def decode_bundle(raw: bytes, arena: float, n_agents: int) -> Bundle:
-    """A Bundle, refused whole if any row is wrong (the hub checked each State)."""
-    m = _unpack(raw, BUNDLE, 5, "Bundle")
+    """A Bundle, refused whole if any row is wrong (the hub checked each State).
+
+    Every agent decodes one a tick, so each check runs over whole columns in
+    C (min, max, sum, map with `operator`), not row by row in Python.
+    """
+    m = _unpack(raw, BUNDLE, 4, "Bundle")
     t = _tick(m[2])
     n = _int(m[3], "rows")
     if not 0 <= n <= n_agents:
         raise WireError("shape", f"Bundle of {n} rows for at most N = {n_agents} agents")
-    ib, fb, sb = m[4], m[5], m[6]
-    sizes = (8 * _BUNDLE_INTS * n, 8 * _BUNDLE_FLOATS * n, n)
-    if not all(type(c) is bytes and len(c) == size for c, size in zip((ib, fb, sb), sizes, strict=True)):
+    ib, fb = m[4], m[5]
+    if not (type(ib) is bytes and len(ib) == 8 * _BUNDLE_INTS * n and type(fb) is bytes
+            and len(fb) == 8 * _BUNDLE_FLOATS * n):  # fmt: skip
         raise WireError("shape", f"Bundle columns are not {n} rows of the documented layout")
-    if sb.translate(None, b"\x00\x01"):
-        raise WireError("shape", "Bundle tracking flags are not 0 or 1")
     ints, floats = _column(ib, "q"), _column(fb, "d")
-    ids, ticks, own_t, offer_t = (ints[c::_BUNDLE_INTS] for c in range(_BUNDLE_INTS))
-    if n and (ids[0] < 0 or ids[-1] >= n_agents or any(a >= b for a, b in itertools.pairwise(ids))):
+    ids, ticks, stamps = ints[0::3], ints[1::3], ints[2::3]
+    if n and (ids[0] < 0 or ids[-1] >= n_agents or not all(map(operator.lt, ids, ids[1:]))):
         raise WireError("id", f"Bundle ids are not ascending ids in [0, {n_agents})")
     if n and (min(ticks) < 0 or max(ticks) > t):
         raise WireError("time", f"a Bundle row's tick is not in [0, t={t}]")
     total = sum(floats)
     if total - total != 0.0:  # NaN or infinity somewhere (or a sum beyond any arena)
         raise WireError("nonfinite", "a Bundle number is NaN or infinite")
-    x0, x1, a_r, o0, o1, f0, f1 = (floats[c::_BUNDLE_FLOATS] for c in range(_BUNDLE_FLOATS))
-    if n and (min(x0) < 0.0 or max(x0) > arena or min(x1) < 0.0 or max(x1) > arena):
-        raise WireError("arena", f"a Bundle pose is outside the arena [0, {arena}]^2")
-    for p0, p1, stamps, what in ((o0, o1, own_t, "own sighting"), (f0, f1, offer_t, "shared memory")):
-        fault = _memory_fault(p0, p1, stamps, ticks, arena)
-        if fault == "time":
-            raise WireError("time", f"a Bundle {what} stamp is neither empty nor a tick in [0, its t]")
-        if fault == "arena":
-            raise WireError("arena", f"a Bundle {what} is outside the arena [0, {arena}]^2")
+    # Every number is a coordinate (empty slots hold (0, 0)); one sort gives
+    # the smallest and the largest, cheaper than min and max of each column.
+    ordered = sorted(floats)
+    if n and (ordered[0] < 0.0 or ordered[-1] > arena):
+        raise WireError("arena", f"a Bundle pose or shared memory is outside the arena [0, {arena}]^2")
+    # Each stamp is empty or a tick in [0, its row's tick].
+    if stamps.count(NONE_STAMP) + sum(map(operator.ge, stamps, itertools.repeat(0))) != n or any(
+        map(operator.gt, stamps, ticks)
+    ):
+        raise WireError("time", "a Bundle shared-memory stamp is neither empty nor a tick in [0, its t]")
+    x0, x1, f0, f1 = floats[0::4], floats[1::4], floats[2::4], floats[3::4]
     return Bundle(
-        t, ids.tolist(), ticks.tolist(), list(zip(x0, x1, strict=True)), a_r.tolist(), [b == 1 for b in sb],
-        list(zip(o0, o1, strict=True)), own_t.tolist(), list(zip(f0, f1, strict=True)), offer_t.tolist(),
+        t, ids.tolist(), ticks.tolist(), list(zip(x0, x1, strict=True)), list(zip(f0, f1, strict=True)),
+        stamps.tolist(),
     )  # fmt: skip

@@ -16,11 +16,20 @@ Clock modes:
   command that misses the deadline is late: its agent moves with zero
   velocity this tick, and the late command is discarded. `--pace HZ`
   optionally caps the tick rate.
-* real-time (`--rate HZ`): ticks open on a fixed schedule. At each tick the
-  newest command of each agent not applied yet is applied (a command for t
-  that arrives after tick t closed applies at the next tick); an agent with
-  none moves with zero velocity. A tick at which some roster agent's Cmd(t)
-  had not arrived is late; the Tick facts list those agents.
+* real-time (`--rate HZ`): ticks open on a fixed schedule. Obs(t) carries
+  wait 0: each agent decides at once, on the newest states it holds
+  (normally those of tick t - 1), so a command's path is one message to the
+  agent and one back. At each tick the newest command of each agent not
+  applied yet is applied (a command for t that arrives after tick t closed
+  applies at the next tick); an agent with none moves with zero velocity. A
+  tick at which some roster agent's Cmd(t) had not arrived is late; the Tick
+  facts list those agents. A tick the world opened late is stretched
+  (`Schedule`) and counted in the summary.
+
+Roster(t).wait is how long the hub may wait for the tick's states before it
+publishes the bundle: in lockstep 0.8 of the agents' wait (they still need
+time to decide), in real time half a period (the bundle must be out before
+the next tick's Obs, when agents use it).
 """
 
 from __future__ import annotations
@@ -38,9 +47,44 @@ from zswarm.net import node, wire
 from zswarm.net.logic import WorldLogic
 from zswarm.params import ParamError, Params, add_param_arguments, params_from_args
 
-# Real-time: agents wait at most this fraction of a period for the tick's
-# states before deciding on the newest they have.
-RT_WAIT = 0.4
+# Lockstep: the hub waits at most this fraction of the agents' wait, so that
+# a bundle missing a state still leaves agents time to decide.
+HUB_WAIT_LOCKSTEP = 0.8
+# Real time: the hub waits at most this fraction of a period for the tick's
+# states; agents use the bundle at the next tick.
+HUB_WAIT_REALTIME = 0.5
+
+
+class Schedule:
+    """When real-time ticks close: on a fixed schedule of `period` seconds,
+    but never sooner than `min_window` of a period after the tick's Obs went out.
+
+    Why the floor: on a busy machine the world itself can wake tens of
+    milliseconds late (scheduling tails; README "Clocks and membership"), and
+    a tick it opens late would leave its agents only what remains of the
+    period. Such a tick is stretched instead, and the following ones are
+    shorter (down to `min_window`) until the schedule is caught up; more
+    than a period behind, the schedule restarts rather than bursting.
+    """
+
+    def __init__(self, period: float, start: float, min_window: float = 0.9) -> None:
+        self.period = period
+        self.min_window = min_window
+        self.boundary = start  # the scheduled close of the last tick
+        self.stretched = 0  # ticks that closed after their scheduled close
+
+    def close(self, obs_sent: float) -> float:
+        """The close of the next tick, whose Obs went out at `obs_sent`."""
+        self.boundary += self.period
+        closes = max(self.boundary, obs_sent + self.min_window * self.period)
+        if closes > self.boundary:
+            self.stretched += 1
+        return closes
+
+    def closed(self, now: float) -> None:
+        """After a tick closed (at `now`): restart the schedule if a period behind."""
+        if now > self.boundary + self.period:
+            self.boundary = now
 
 
 def configure(parser: argparse.ArgumentParser) -> None:
@@ -95,6 +139,7 @@ class WorldNode:
         self.monitors = 0
         self.late_ticks = 0
         self.late_cmds = 0  # lockstep: commands that missed their tick's deadline (discarded)
+        self.schedule: Schedule | None = None  # real time only
         self._obs_pubs: dict[int, zenoh.Publisher] = {}
         self.tick_pub = session.declare_publisher(keys.tick, **node.MONITOR)
         self.roster_pub = session.declare_publisher(keys.roster, **node.RELIABLE)
@@ -111,9 +156,9 @@ class WorldNode:
             if time.monotonic() >= until:
                 return self.inbox.get_nowait()
 
-    def publish_obs(self, obs: list[wire.Obs], lockstep: bool, wait: float) -> None:
+    def publish_obs(self, obs: list[wire.Obs], lockstep: bool, hub_wait: float) -> None:
         """Roster(t) for the hub first (it then knows whose states to expect), then each Obs."""
-        self.roster_pub.put(wire.Roster(self.logic.t, self.logic.roster, lockstep, wait).encode())
+        self.roster_pub.put(wire.Roster(self.logic.t, self.logic.roster, lockstep, hub_wait).encode())
         for o in obs:
             pub = self._obs_pubs.get(o.id)
             if pub is None:
@@ -188,7 +233,8 @@ class WorldNode:
         for t in range(steps):
             began = time.monotonic()
             watch.check()
-            self.publish_obs(self.logic.observe(sorted(self.alive), lockstep=True, wait=wait), True, wait)
+            obs = self.logic.observe(sorted(self.alive), lockstep=True, wait=wait)
+            self.publish_obs(obs, True, HUB_WAIT_LOCKSTEP * wait)
             waiting = set(self.logic.roster)
             cmds: dict[int, wire.Cmd] = {}
             end = began + deadline
@@ -215,18 +261,18 @@ class WorldNode:
     def run_realtime(self, rate: float, watch: node.ParentWatch) -> None:
         steps = self.params.steps
         period = 1.0 / rate
-        wait = RT_WAIT * period
         newest: dict[int, wire.Cmd] = {}
         applied: dict[int, int] = {}
-        boundary = time.monotonic()
+        self.schedule = schedule = Schedule(period, time.monotonic())
         for t in range(steps):
             began = time.monotonic()
             watch.check()
-            self.publish_obs(self.logic.observe(sorted(self.alive), lockstep=False, wait=wait), False, wait)
-            boundary += period
+            obs = self.logic.observe(sorted(self.alive), lockstep=False, wait=0.0)
+            self.publish_obs(obs, False, HUB_WAIT_REALTIME * period)
+            closes = schedule.close(time.monotonic())
             fresh: set[int] = set()
             while True:
-                item = self.next_item(boundary)
+                item = self.next_item(closes)
                 if item is None:
                     break
                 got = self.handle(item)
@@ -242,9 +288,7 @@ class WorldNode:
                 applied[i] = c.t
             late = [i for i in roster if i not in fresh]
             self.close_tick(cmds, late, began, False, t == steps - 1)
-            now = time.monotonic()
-            if now > boundary + period:
-                boundary = now  # more than a tick behind: restart the schedule, do not burst
+            schedule.closed(time.monotonic())
 
     def summary(self) -> dict[str, Any]:
         p, tally = self.params, self.logic.tally
@@ -256,6 +300,7 @@ class WorldNode:
             "engaged": tally.engaged,
             "late_ticks": self.late_ticks,
             "late_pct": 100.0 * self.late_ticks / tally.steps if tally.steps else 0.0,
+            **({"stretched_ticks": self.schedule.stretched} if self.schedule is not None else {}),
             "dropped": self.drops.as_dict(),
         }
 
