@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import os
 import signal
 import subprocess
 import time
@@ -53,6 +54,12 @@ def test_up_stops_every_process_within_2s_on_a_signal(
     wait_for(lambda: len(ticks(read_jsonl(run_dir / "monitor.jsonl"))) >= 20, 30, "20 ticks")
     pids = children(run_dir)
     assert len(pids) == 5 + 4  # agents; router, hub, world, monitor
+    # Agents and the monitor run SCHED_BATCH, every thread (Zenoh's inherit it);
+    # the router, hub and world, on each tick's critical path, run normal.
+    for p in json.loads((run_dir / "processes.json").read_text()):
+        want = os.SCHED_BATCH if p["name"].startswith("agent") or p["name"] == "monitor" else os.SCHED_OTHER
+        threads = [int(tid) for tid in os.listdir(f"/proc/{p['pid']}/task")]
+        assert len(threads) > 1 and {os.sched_getscheduler(tid) for tid in threads} == {want}, p["name"]
     began = time.monotonic()
     up.send_signal(sig)
     up.wait(5)

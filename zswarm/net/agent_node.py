@@ -46,6 +46,7 @@ def configure(parser: argparse.ArgumentParser) -> None:
         help="read the others' states from the hub's bundle while a hub is alive (one machine)",
     )  # fmt: skip
     node.add_stats_argument(parser)
+    node.add_sched_argument(parser, "batch")
     node.add_zenoh_arguments(parser)
     add_param_arguments(parser)
 

@@ -37,6 +37,7 @@ def configure(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--positions", action="store_true", help="also log every agent's pose each tick")
     parser.add_argument("--quiet", action="store_true", help="no status line")
     parser.add_argument("--keep-going", action="store_true", help="do not exit after the world's final tick")
+    node.add_sched_argument(parser, "batch")
     node.add_zenoh_arguments(parser)
     add_param_arguments(parser)
 

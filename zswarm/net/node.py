@@ -150,6 +150,39 @@ ONE_THREAD_RUNTIME = (
 )
 
 
+def add_sched_argument(parser: argparse.ArgumentParser, default: str) -> None:
+    parser.add_argument(
+        "--sched", choices=("batch", "normal"), default=default,
+        help=f"Linux scheduling policy of this process's threads (default {default}; README "
+        "'How a process reads its messages')",
+    )  # fmt: skip
+
+
+def apply_sched(args: argparse.Namespace) -> None:
+    """SCHED_BATCH for this thread and every thread started after it, if asked.
+
+    Why: when a message wakes dozens of processes at once on a few cores, a
+    normal process preempts whichever one is running, which then finishes
+    its work later from cold caches. A SCHED_BATCH process never preempts on
+    waking; it waits for the running one to block, which agents do within a
+    fraction of a millisecond. It keeps its share of the CPU (unlike nice)
+    and needs no privilege. Called before `zenoh.open`, so that Zenoh's
+    threads inherit it. Measured at N = 50, lockstep: involuntary context
+    switches 50 -> 2 a tick, the router's CPU per tick 2.7 -> 1.9 ms, +8-10 %
+    ticks/s. The world, hub and router stay normal: they are on every tick's
+    critical path and should preempt.
+    """
+    if getattr(args, "sched", "normal") != "batch" or not hasattr(os, "SCHED_BATCH"):
+        return
+    try:  # the threads there already too (numpy's BLAS starts one at import)
+        threads = [int(tid) for tid in os.listdir("/proc/self/task")]
+    except OSError:
+        threads = [0]
+    for tid in threads:
+        with contextlib.suppress(OSError):  # not worth failing a process over
+            os.sched_setscheduler(tid, os.SCHED_BATCH, os.sched_param(0))
+
+
 def open_session(args: argparse.Namespace, name: str, mode: str | None = None) -> zenoh.Session:
     """Open the process's session, then install the signal handlers.
 
@@ -164,6 +197,7 @@ def open_session(args: argparse.Namespace, name: str, mode: str | None = None) -
     for sig in (signal.SIGINT, signal.SIGTERM, signal.SIGHUP):
         signal.signal(sig, signal.SIG_DFL)
     os.environ.setdefault("ZENOH_RUNTIME", ONE_THREAD_RUNTIME)
+    apply_sched(args)
     if (mode or getattr(args, "mode", "client")) != "router":
         log(name, f"connecting to {', '.join(args.connect or [DEFAULT_ENDPOINT])}")
     session = zenoh.open(conf)

@@ -54,6 +54,10 @@ def configure(parser: argparse.ArgumentParser) -> None:
         "--no-hub", action="store_true",
         help="agents read each other's states directly (N^2 messages a tick) instead of through a hub",
     )  # fmt: skip
+    run.add_argument(
+        "--sched", choices=("batch", "normal"), default="batch",
+        help="scheduling policy of the agents and the monitor (default batch; README 'How a process reads')",
+    )  # fmt: skip
     run.add_argument("--run-dir", metavar="DIR", help="where config and logs go (default runs/<timestamp>)")
     run.add_argument("--positions", action="store_true", help="log every agent's pose each tick")
     run.add_argument("--quiet", action="store_true", help="no live status line")
@@ -197,7 +201,7 @@ def run(args: argparse.Namespace) -> int:
         say(f"router {endpoint}; run directory {run_dir}")
         common = ["--swarm", args.swarm, "--connect", endpoint, "--lease-ms", str(args.lease_ms),
                   "--config", str(config)]  # fmt: skip
-        mon = ["monitor", "--log", str(log_path), *common]
+        mon = ["monitor", "--log", str(log_path), "--sched", args.sched, *common]
         if args.positions:
             mon.append("--positions")
         if args.quiet:
@@ -206,7 +210,7 @@ def run(args: argparse.Namespace) -> int:
         clock = ["--rate", str(args.rate)] if args.rate else ["--lockstep", "--deadline", str(args.deadline)]
         if args.pace and not args.rate:
             clock += ["--pace", str(args.pace)]
-        agent_flags = []
+        agent_flags = ["--sched", args.sched]
         if not args.no_hub:
             # Before the agents: they then read the bundles from their first tick.
             hub = kids.start("hub", ["hub", *common], stdout=subprocess.PIPE)
