@@ -20,8 +20,9 @@ Goals on the 2-core machine: >= 50 lockstep ticks/s at N = 50, and 10 Hz
 real-time with < 1 % late ticks at N = 50. Timings on a shared machine are
 noisy: the 1-minute load average before each run is printed beside it.
 
-    python tools/bench_net.py            # the full table (a few minutes)
-    python tools/bench_net.py --quick    # fewer ticks
+    python tools/bench_net.py             # the full table (a few minutes)
+    python tools/bench_net.py --quick     # fewer ticks
+    python tools/bench_net.py --repeat 3  # the goal rows 3 times, with their spread
 """
 
 from __future__ import annotations
@@ -328,12 +329,21 @@ def hub_ceiling(n: int, rounds: int) -> float:
         session.close()
 
 
+GOAL_ROWS = ("lockstep N=50", "real-time 10 Hz N=50")
+
+
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--quick", action="store_true", help="fewer ticks per run")
     ap.add_argument("--only", choices=("lockstep", "realtime"), help="run one half")
     ap.add_argument("--ceiling", action="store_true", help="also measure the bare Zenoh all-to-all ceiling")
+    ap.add_argument(
+        "--repeat", type=int, default=1, metavar="R",
+        help="run the two goal rows (lockstep and 10 Hz at N=50) R times, interleaved, and add their spread",
+    )  # fmt: skip
     args = ap.parse_args()
+    if not 1 <= args.repeat <= 20:
+        ap.error(f"--repeat={args.repeat} is not allowed: in [1, 20]")
     scale = 0.3 if args.quick else 1.0
     plan: list[tuple[int, int, list[str], str]] = []
     if args.only != "realtime":
@@ -343,11 +353,19 @@ def main() -> int:
     if args.only != "lockstep":
         for hz, ticks in ((10, 1200), (20, 1200)):
             plan.append((50, max(100, int(ticks * scale)), ["--rate", str(hz)], f"real-time {hz} Hz N=50"))
+    goals = [row for row in plan if row[3] in GOAL_ROWS]
     rows = []
+    repeats: dict[str, list[dict[str, Any]]] = {}
     with tempfile.TemporaryDirectory(prefix="zswarm-bench-") as tmp:
         for n, ticks, flags, name in plan:
             print(f"running {name} ({ticks} ticks)...", file=sys.stderr, flush=True)
             rows.append(run_up(n, ticks, flags, Path(tmp), name))
+            repeats.setdefault(name, []).append(rows[-1])
+        # Interleaved, so that a slow spell of a shared machine does not fall on one row only.
+        for k in range(1, args.repeat):
+            for n, ticks, flags, name in goals:
+                print(f"running {name} ({ticks} ticks), repeat {k + 1}...", file=sys.stderr, flush=True)
+                repeats[name].append(run_up(n, ticks, flags, Path(tmp), name))
     print(f"\nzswarm distributed runtime on {os.cpu_count()} cores")
     head = (
         f"{'run':<24}{'ticks':>7}{'ticks/s':>9}{'late %':>8}{'stretched %':>13}{'median ms':>11}"
@@ -369,6 +387,15 @@ def main() -> int:
         cells = "".join(f"{c[g]:>9.2f}" if g in c else f"{'-':>9}" for g in groups)
         per_agent = f"{c['agents'] / r['n']:>11.3f}" if "agents" in c else ""
         print(f"{r['name']:<24}{cells}{per_agent}")
+    if args.repeat > 1:
+        print(f"\ngoal rows over {args.repeat} runs: median [min - max]")
+        for name, runs in repeats.items():
+            if name in GOAL_ROWS:
+                rate, late = [r["rate"] for r in runs], [r["late_pct"] for r in runs]
+                print(
+                    f"{name:<24} ticks/s {statistics.median(rate):6.1f} [{min(rate):.1f} - {max(rate):.1f}]"
+                    f"   late % {statistics.median(late):5.2f} [{min(late):.2f} - {max(late):.2f}]"
+                )
     if args.ceiling:
         print("\nbare Zenoh ceilings (no strategy, no validation), rounds/s")
         print(f"{'N':>5}{'all to all':>12}{'hub pattern':>13}")

@@ -168,9 +168,10 @@ def apply_sched(args: argparse.Namespace) -> None:
     fraction of a millisecond. It keeps its share of the CPU (unlike nice)
     and needs no privilege. Called before `zenoh.open`, so that Zenoh's
     threads inherit it. Measured at N = 50, lockstep: involuntary context
-    switches 50 -> 2 a tick, the router's CPU per tick 2.7 -> 1.9 ms, +8-10 %
-    ticks/s. The world, hub and router stay normal: they are on every tick's
-    critical path and should preempt.
+    switches 50 -> 2 a tick, the router's CPU per tick 2.7 -> 1.9 ms, ticks/s
+    higher in each of seven interleaved pairs of runs (mean +8 %). The world,
+    hub and router stay normal: they are on every tick's critical path and
+    should preempt.
     """
     if getattr(args, "sched", "normal") != "batch" or not hasattr(os, "SCHED_BATCH"):
         return
