@@ -557,10 +557,10 @@ class Bundle:
     in real time). An empty slot's point means nothing and is sent as (0, 0).
     The rest of a State (a_r, S, own sighting) is only ever used by the agent
     itself, so the hub leaves it out: less to send and to check. Columns are
-    plain lists: an agent decodes the whole bundle with a
-    few C-level array operations (`array.array`), and its one-agent step
-    takes Python floats. (numpy columns cost more: a process woken for each
-    message pays for every library it touches.)
+    plain lists: an agent decodes the whole bundle with a few C-level array
+    operations (`array.array`), and its one-agent step takes Python floats.
+    (numpy columns cost more: a process woken for each message pays for
+    every library it touches.)
     """
 
     t: int
@@ -616,7 +616,7 @@ def decode_bundle(raw: bytes, arena: float, n_agents: int) -> Bundle:
             and len(fb) == 8 * _BUNDLE_FLOATS * n):  # fmt: skip
         raise WireError("shape", f"Bundle columns are not {n} rows of the documented layout")
     ints, floats = _column(ib, "q"), _column(fb, "d")
-    ids, ticks, stamps = ints[0::3], ints[1::3], ints[2::3]
+    ids, ticks, stamps = (ints[c::_BUNDLE_INTS] for c in range(_BUNDLE_INTS))
     if n and (ids[0] < 0 or ids[-1] >= n_agents or not all(map(operator.lt, ids, ids[1:]))):
         raise WireError("id", f"Bundle ids are not ascending ids in [0, {n_agents})")
     if n and (min(ticks) < 0 or max(ticks) > t):
@@ -634,7 +634,7 @@ def decode_bundle(raw: bytes, arena: float, n_agents: int) -> Bundle:
         map(operator.gt, stamps, ticks)
     ):
         raise WireError("time", "a Bundle shared-memory stamp is neither empty nor a tick in [0, its t]")
-    x0, x1, f0, f1 = floats[0::4], floats[1::4], floats[2::4], floats[3::4]
+    x0, x1, f0, f1 = (floats[c::_BUNDLE_FLOATS] for c in range(_BUNDLE_FLOATS))
     return Bundle(
         t, ids.tolist(), ticks.tolist(), list(zip(x0, x1, strict=True)), list(zip(f0, f1, strict=True)),
         stamps.tolist(),
