@@ -142,7 +142,7 @@ def with_field(i: int, value: Any) -> bytes:
         (packed({"a": 1}), "decode"),
         (packed([1]), "decode"),
         (b"\x00" * (wire.MAX_BYTES + 1), "decode"),
-        (with_field(0, 2), "version"),
+        (with_field(0, wire.VERSION + 1), "version"),
         (with_field(0, "1"), "version"),
         (with_field(1, wire.CMD), "kind"),
         (packed([*STATE_FIELDS, 1]), "shape"),

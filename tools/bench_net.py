@@ -405,7 +405,8 @@ def main() -> int:
             print(f"{n:>5}{a2a:>12.1f}{hubbed:>13.1f}", flush=True)
     print("\ngoals: >= 50 lockstep ticks/s at N=50; < 1 % late ticks at 10 Hz, N=50")
     print("('median ms' and 'p99 ms': tick durations, which in real time are the period; 'stretched %':")
-    print(" real-time ticks the world opened late and lengthened to give agents 0.9 of a period)")
+    print(" real-time ticks that closed off the schedule: opened late and lengthened to give agents 0.9")
+    print(" of a period, or the shorter ones after it that catch up with the schedule)")
     return 0
 
 

@@ -4,6 +4,8 @@ and membership changes behave as documented."""
 
 from __future__ import annotations
 
+from dataclasses import replace
+
 import numpy as np
 import pytest
 
@@ -187,6 +189,33 @@ def test_candidates_from_a_real_time_bundle_are_its_recent_rows_with_the_agents_
         own = st(me, 10)
         rows = CandidateRows.of_bundle(bundle, own, oldest=5)  # agent 2's row is too old
         assert rows == CandidateRows.of_states([st(0, 9), st(5, 9), own] + ([] if me == 4 else [st(4, 8)]))
+        only = CandidateRows.of_bundle(bundle, own, oldest=0, allowed={0, 2})  # and itself
+        assert only == CandidateRows.of_states([st(0, 9), st(2, 3), own])
         everything = CandidateRows.of_bundle(bundle, own, oldest=0)
         assert everything.ids == sorted({0, 2, 4, 5, me})
         assert everything.share_t[everything.ids.index(me)] == 9
+
+
+def test_in_real_time_a_departed_agent_is_no_candidate_through_the_hub_either() -> None:
+    p = Params.from_dict({"n_agents": 4, "k": 2, "arena": 8.0, "seed": 5, "steps": 10})
+    keys = wire.Keys("s")
+
+    def st(i: int, t: int) -> wire.State:
+        return wire.State(
+            t, i, (1.0 + i, 2.0), 2.0, False, (0.0, 0.0, wire.NONE_STAMP), (3.0, 1.0 + i, t - 1)
+        )
+
+    # Agent 2 has left (liveliness) and is not in Obs(5)'s roster; agent 3 is, but has left since.
+    obs = wire.Obs(
+        t=5, id=0, x=(1.0, 2.0), targets=(), roster=(0, 1, 2, 3), joined=True, lockstep=False, wait=0.0
+    )
+    via_hub, direct = AgentNode(0, p, keys, use_hub=True), AgentNode(0, p, keys, use_hub=False)
+    via_hub.handle(("hub", keys.hub_alive, b""))
+    for me in (via_hub, direct):
+        me.handle(("alive", keys.agent_alive(3), None))
+        me.handle(("obs", keys.obs(0), replace(obs, roster=(0, 1, 3)).encode()))
+    via_hub.handle(("bundle", keys.hub_states, wire.Bundle.of(4, [st(i, 4) for i in range(4)]).encode()))
+    for i in (1, 2, 3):
+        direct.handle(("state", keys.state(i), st(i, 4).encode()))
+    assert via_hub.candidates() == direct.candidates()
+    assert via_hub.candidates().ids == [0, 1]

@@ -17,9 +17,9 @@ Gathering, per tick t:
 * lockstep Obs: wait for State(t) of every roster agent not known to have
   left (liveliness), or for Bundle(t), at most `Obs.wait` seconds; decide on
   the states of tick t only (the synchronous snapshot of the simulator);
-* real-time Obs (wait 0): decide at once, on the newest state of each roster
-  agent already here (normally of tick t - 1, at most STALE_TICKS old): each
-  acts on the newest it has. Waiting for the tick's states would put a
+* real-time Obs: decide at once, on the newest state of each roster agent
+  not known to have left that is already here (normally of tick t - 1, at
+  most STALE_TICKS old): each acts on the newest it has. Waiting for the tick's states would put a
   second round trip (agent -> hub -> agent) on every command's path, and on
   a loaded machine that round trip's latency tail is what made ticks late
   (README "Clocks and membership"). Between Obs the agent does not wake for
@@ -113,8 +113,13 @@ class AgentNode:
         oldest = obs.t if obs.lockstep else obs.t - STALE_TICKS
         # Real time: without Bundle(t), the newest bundle still beats reading directly.
         recent = not obs.lockstep and not self.reads_directly() and b is not None and oldest <= b.t <= obs.t
-        if b is not None and (b.t == obs.t or recent):
+        if b is not None and b.t == obs.t:
             return CandidateRows.of_bundle(b, own, oldest)
+        if recent:
+            # An older tick's bundle: only agents still in the roster and not
+            # known to have left, as reading directly would give.
+            assert b is not None
+            return CandidateRows.of_bundle(b, own, oldest, set(obs.roster) - self.store.gone)
         return CandidateRows.of_states([own, *self.store.gathered(obs.roster, obs.lockstep)])
 
     def decide(self) -> wire.Cmd:
@@ -217,9 +222,12 @@ def run(args: argparse.Namespace) -> int:
             source = bundles_in if states_in is None else states_in
             assert source is not None
             tag = "bundle" if source is bundles_in else "state"
-            # What is already here first: in real time that is all there is.
-            while not me.ready() and (got := source.poll()) is not None:
-                me.handle((tag, *got))
+            if not me.pending.lockstep:
+                # Real time: decide now, on what is already here.
+                while (got := source.poll()) is not None:
+                    me.handle((tag, *got))
+                pub_cmd.put(me.decide().encode())
+                continue
             if me.ready() or time.monotonic() >= me.deadline:
                 pub_cmd.put(me.decide().encode())
                 continue

@@ -109,16 +109,20 @@ class CandidateRows:
         )
 
     @classmethod
-    def of_bundle(cls, bundle: Bundle, own: State, oldest: int) -> CandidateRows:
-        """The bundle's rows of tick `oldest` or newer, with `own` in place of its own row."""
+    def of_bundle(
+        cls, bundle: Bundle, own: State, oldest: int, allowed: set[int] | None = None
+    ) -> CandidateRows:
+        """The bundle's rows of tick `oldest` or newer (and, given `allowed`, of
+        those ids only), with `own` in place of its own row."""
         me = own.id
         b = bundle
-        if not b.ticks or min(b.ticks) >= oldest:  # every row (always in lockstep): copies, in C
+        every = (not b.ticks or min(b.ticks) >= oldest) and (allowed is None or allowed.issuperset(b.ids))
+        if every:  # always so in lockstep: copies, in C
             out = cls(b.ids.copy(), b.x.copy(), b.offer_p.copy(), b.offer_t.copy())
         else:
             out = cls([], [], [], [])
             for i, tk, x, p, st in zip(b.ids, b.ticks, b.x, b.offer_p, b.offer_t, strict=True):
-                if tk >= oldest:
+                if tk >= oldest and (allowed is None or i in allowed):
                     out.ids.append(i)
                     out.x.append(x)
                     out.share_p.append(p)
@@ -190,12 +194,14 @@ class StateStore:
         return sum(1 for i in roster if i != self.skip and i not in have and i not in self.gone)
 
     def gathered(self, roster: Iterable[int], lockstep: bool) -> list[State]:
-        """Lockstep: the roster's states of tick t. Real time: the newest of each, if recent."""
+        """Lockstep: the roster's states of tick t. Real time: the newest of each
+        not known to have left (a state may come after its agent's departure), if recent."""
         if lockstep:
             have = self.by_tick.get(self.t, {})
             return [have[i] for i in roster if i in have]
         oldest = self.t - STALE_TICKS
-        return [st for i in roster if (st := self.newest.get(i)) is not None and st.t >= oldest]
+        newest, gone = self.newest, self.gone
+        return [st for i in roster if (st := newest.get(i)) is not None and st.t >= oldest and i not in gone]
 
 
 class WorldLogic:

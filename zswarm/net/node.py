@@ -150,30 +150,31 @@ ONE_THREAD_RUNTIME = (
 )
 
 
-def add_sched_argument(parser: argparse.ArgumentParser, default: str) -> None:
+def add_sched_argument(
+    parser: argparse.ArgumentParser | argparse._ArgumentGroup, default: str, who: str = "this process"
+) -> None:
     parser.add_argument(
         "--sched", choices=("batch", "normal"), default=default,
-        help=f"Linux scheduling policy of this process's threads (default {default}; README "
-        "'How a process reads its messages')",
+        help=f"Linux scheduling policy of {who} (default {default}; README 'How a process reads')",
     )  # fmt: skip
 
 
 def apply_sched(args: argparse.Namespace) -> None:
-    """SCHED_BATCH for this thread and every thread started after it, if asked.
+    """`--sched batch`: SCHED_BATCH for every thread of this process, and so
+    for every thread started after (Zenoh's: this runs before `zenoh.open`).
+    `--sched normal` undoes an inherited SCHED_BATCH and leaves any other
+    policy (a robot's real-time one, say) alone; without the flag nothing
+    changes.
 
-    Why: when a message wakes dozens of processes at once on a few cores, a
+    Why batch: when one message wakes dozens of processes on a few cores, a
     normal process preempts whichever one is running, which then finishes
     its work later from cold caches. A SCHED_BATCH process never preempts on
-    waking; it waits for the running one to block, which agents do within a
-    fraction of a millisecond. It keeps its share of the CPU (unlike nice)
-    and needs no privilege. Called before `zenoh.open`, so that Zenoh's
-    threads inherit it. Measured at N = 50, lockstep: involuntary context
-    switches 50 -> 2 a tick, the router's CPU per tick 2.7 -> 1.9 ms, ticks/s
-    higher in each of seven interleaved pairs of runs (mean +8 %). The world,
-    hub and router stay normal: they are on every tick's critical path and
-    should preempt.
+    waking; it waits for the running one to block, which an agent does
+    within a fraction of a millisecond. It keeps its share of the CPU
+    (unlike nice) and needs no privilege. What it measured is in the README.
     """
-    if getattr(args, "sched", "normal") != "batch" or not hasattr(os, "SCHED_BATCH"):
+    want = getattr(args, "sched", None)
+    if want is None or not hasattr(os, "SCHED_BATCH"):
         return
     try:  # the threads there already too (numpy's BLAS starts one at import)
         threads = [int(tid) for tid in os.listdir("/proc/self/task")]
@@ -181,7 +182,10 @@ def apply_sched(args: argparse.Namespace) -> None:
         threads = [0]
     for tid in threads:
         with contextlib.suppress(OSError):  # not worth failing a process over
-            os.sched_setscheduler(tid, os.SCHED_BATCH, os.sched_param(0))
+            if want == "batch":
+                os.sched_setscheduler(tid, os.SCHED_BATCH, os.sched_param(0))
+            elif os.sched_getscheduler(tid) == os.SCHED_BATCH:
+                os.sched_setscheduler(tid, os.SCHED_OTHER, os.sched_param(0))
 
 
 def open_session(args: argparse.Namespace, name: str, mode: str | None = None) -> zenoh.Session:

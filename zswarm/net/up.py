@@ -54,10 +54,7 @@ def configure(parser: argparse.ArgumentParser) -> None:
         "--no-hub", action="store_true",
         help="agents read each other's states directly (N^2 messages a tick) instead of through a hub",
     )  # fmt: skip
-    run.add_argument(
-        "--sched", choices=("batch", "normal"), default="batch",
-        help="scheduling policy of the agents and the monitor (default batch; README 'How a process reads')",
-    )  # fmt: skip
+    node.add_sched_argument(run, "batch", who="the agents and the monitor")
     run.add_argument("--run-dir", metavar="DIR", help="where config and logs go (default runs/<timestamp>)")
     run.add_argument("--positions", action="store_true", help="log every agent's pose each tick")
     run.add_argument("--quiet", action="store_true", help="no live status line")

@@ -52,7 +52,8 @@ from typing import Any
 
 import msgpack
 
-VERSION = 1
+# 2: the Bundle carries only (id, tick, offer stamp) and (pose, offer point) per row.
+VERSION = 2
 
 # Message kinds: the second array element, so a message published on the
 # wrong key (a State on a cmd key) is refused, not misread.
@@ -285,8 +286,8 @@ class Obs:
     targets: (target index, y0, y1) of the targets within rho of it only.
     roster: the agents whose State of tick t the world expects (its live set);
     joined: the agent (re)joins now and starts from the initial memory;
-    lockstep: decide only on states of tick t; wait: seconds to wait for the
-    tick's states (0 in real time: decide at once on the newest held).
+    lockstep: decide only on states of tick t, waiting for them at most
+    `wait` seconds (real time: decide at once on the newest held; wait is 0).
     """
 
     t: int
