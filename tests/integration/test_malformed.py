@@ -68,6 +68,13 @@ def assert_is_the_simulators_run(
     assert (summary["covered"], summary["engaged"]) == (ref.covered, ref.engaged)
 
 
+def put_all(session: zenoh.Session, garbage: dict[str, list[bytes]]) -> None:
+    """Publish each payload on its key, as a foreign process would."""
+    for key, payloads in garbage.items():
+        for raw in payloads:
+            session.put(key, raw, congestion_control=zenoh.CongestionControl.BLOCK)
+
+
 def test_malformed_and_foreign_messages_are_counted_and_ignored(make_swarm, session, swarm) -> None:  # type: ignore[no-untyped-def]
     params, ref, sw = started(make_swarm, hub=False)
 
@@ -86,9 +93,7 @@ def test_malformed_and_foreign_messages_are_counted_and_ignored(make_swarm, sess
         keys.tick: [b"{}"],
         other.state(1): [b"\xc1 foreign swarm"],  # another swarm: never even delivered
     }
-    for key, payloads in garbage.items():
-        for raw in payloads:
-            session.put(key, raw, congestion_control=zenoh.CongestionControl.BLOCK)
+    put_all(session, garbage)
 
     def counted() -> dict[str, Any] | None:
         tk = sw.ticks()
@@ -128,9 +133,7 @@ def test_through_the_hub_bad_states_and_forged_bundles_are_counted_and_ignored( 
             wire.Bundle.of(60, [wire.State(60, 7, (1.0, 2.0), 2.0, False, none, none)]).encode(),  # id >= N
         ],
     }
-    for key, payloads in garbage.items():
-        for raw in payloads:
-            session.put(key, raw, congestion_control=zenoh.CongestionControl.BLOCK)
+    put_all(session, garbage)
 
     def counted() -> dict[str, Any] | None:
         tk = sw.ticks()

@@ -111,14 +111,12 @@ class AgentNode:
         obs, own, b = self.pending, self.own, self.bundle
         assert obs is not None and own is not None
         oldest = obs.t if obs.lockstep else obs.t - STALE_TICKS
-        # Real time: without Bundle(t), the newest bundle still beats reading directly.
-        recent = not obs.lockstep and not self.reads_directly() and b is not None and oldest <= b.t <= obs.t
         if b is not None and b.t == obs.t:
             return CandidateRows.of_bundle(b, own, oldest)
-        if recent:
-            # An older tick's bundle: only agents still in the roster and not
-            # known to have left, as reading directly would give.
-            assert b is not None
+        if b is not None and not obs.lockstep and not self.reads_directly() and oldest <= b.t < obs.t:
+            # Real time: the newest bundle still beats reading directly. Only
+            # agents still in the roster and not known to have left, as
+            # reading directly would give.
             return CandidateRows.of_bundle(b, own, oldest, set(obs.roster) - self.store.gone)
         return CandidateRows.of_states([own, *self.store.gathered(obs.roster, obs.lockstep)])
 
@@ -168,16 +166,11 @@ def run(args: argparse.Namespace) -> int:
     waker = node.Waker()
     try:
         events = node.Inbox(waker)
-        held: list[object] = [  # undeclared when garbage-collected: keep them
-            session.liveliness().declare_subscriber(
-                keys.all_agent_alive, events.liveliness("alive"), history=True
-            ),
-        ]
+        held: list[object] = [events.follow(session, keys.all_agent_alive, "alive")]  # keep them
         obs_in = node.Channel(session, keys.obs(args.id), waker, 4)
         bundles_in = node.Channel(session, keys.hub_states, waker, 4) if args.hub else None
         if args.hub:
-            hub_alive = events.liveliness("hub")
-            held.append(session.liveliness().declare_subscriber(keys.hub_alive, hub_alive, history=True))
+            held.append(events.follow(session, keys.hub_alive, "hub"))
         states_in: node.Channel | None = None
 
         def follow_hub() -> None:

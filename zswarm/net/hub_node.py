@@ -103,11 +103,7 @@ def run(args: argparse.Namespace) -> int:
     waker = node.Waker()
     try:
         events = node.Inbox(waker)
-        held: list[object] = [  # undeclared when garbage-collected: keep them
-            session.liveliness().declare_subscriber(
-                keys.all_agent_alive, events.liveliness("alive"), history=True
-            ),
-        ]
+        held: list[object] = [events.follow(session, keys.all_agent_alive, "alive")]  # keep them
         states_in = node.Channel(session, keys.all_states, waker, 4 * params.n_agents + 16)
         rosters_in = node.Channel(session, keys.roster, waker, 4)
         pub_bundle = session.declare_publisher(keys.hub_states, **node.RELIABLE)

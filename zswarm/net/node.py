@@ -280,6 +280,11 @@ class Inbox:
 
         return on_token
 
+    def follow(self, session: zenoh.Session, key_expr: str, tag: str) -> Any:
+        """Subscribe to the liveliness tokens on `key_expr`, the present ones
+        first; keep the returned subscriber (it is undeclared when collected)."""
+        return session.liveliness().declare_subscriber(key_expr, self.liveliness(tag), history=True)
+
     def get(self, timeout: float) -> Item | None:
         try:
             return self.q.get(timeout=max(timeout, 0.0))

@@ -317,12 +317,8 @@ def run(args: argparse.Namespace) -> int:
         world = WorldNode(params, keys, session)
         inbox = world.inbox
         held: list[object] = [  # undeclared when garbage-collected: keep them
-            session.liveliness().declare_subscriber(
-                keys.all_agent_alive, inbox.liveliness("alive"), history=True
-            ),
-            session.liveliness().declare_subscriber(
-                keys.monitor_alive, inbox.liveliness("monitor"), history=True
-            ),
+            inbox.follow(session, keys.all_agent_alive, "alive"),
+            inbox.follow(session, keys.monitor_alive, "monitor"),
             session.liveliness().declare_token(keys.world_alive),
         ]
         want = params.n_agents if args.wait_agents is None else args.wait_agents
