@@ -34,6 +34,12 @@ def key(row: Row) -> tuple[Any, ...]:
     return (row.id, tuple(f.hex() for f in floats), row.t_self, row.t_att, row.tracking)
 
 
+def flat(x: np.ndarray, share_p: np.ndarray) -> list[float]:
+    """Candidates' rows as decide_one takes them: (x0, x1, p0, p1) per row."""
+    rows: list[float] = np.concatenate([x.reshape(-1, 2), share_p.reshape(-1, 2)], axis=1).ravel().tolist()
+    return rows
+
+
 def pick(g: np.random.Generator, options: list[Any]) -> Any:
     return options[int(g.integers(len(options)))]
 
@@ -146,7 +152,7 @@ def one_config(g: np.random.Generator, stats: Counter[str]) -> None:
         sp, st = g.uniform(0.0, 25.0, (n, 2)), stamps(g, t, p.memory, n)
     cands = rules.Candidates(ids=ids, x=x.reshape(-1, 2), share_p=sp.reshape(-1, 2), share_t=st)
     ref_out = rules.decide(me, cands, t, p)
-    got_out = decide_one(Row.from_agents(me, 0), ids.tolist(), x.tolist(), sp.tolist(), st.tolist(), t, p)
+    got_out = decide_one(Row.from_agents(me, 0), ids.tolist(), flat(x, sp), st.tolist(), t, p)
     assert key(got_out) == key(Row.from_agents(ref_out, 0)), f"decide: {context}"
 
     # what the configurations exercised (checked once, over all of them)
@@ -203,7 +209,7 @@ def test_nan_inputs_are_mirrored_too() -> None:
         sp, st = swarm.p_self, swarm.t_self
         with np.errstate(invalid="ignore"):
             ref = rules.decide(me, rules.Candidates(ids, x, sp, st), 50, p)
-        got = decide_one(Row.from_agents(me, 0), ids.tolist(), x.tolist(), sp.tolist(), st.tolist(), 50, p)
+        got = decide_one(Row.from_agents(me, 0), ids.tolist(), flat(x, sp), st.tolist(), 50, p)
         assert key(got) == key(Row.from_agents(ref, 0))
 
 
@@ -229,10 +235,9 @@ def test_one_agent_path_follows_the_reference_step(options: dict[str, Any]) -> N
         rows = [sight_one(r, seen, t, p) for r in rows]
         offers = [shared_memory_one(r, t, p) for r in rows]
         ids = [r.id for r in rows]
-        xs = [list(r.x) for r in rows]
-        sp = [list(o[0]) for o in offers]
+        flat_rows = [v for r, o in zip(rows, offers, strict=True) for v in (*r.x, *o[0])]
         st = [o[1] for o in offers]
-        rows = [decide_one(r, ids, xs, sp, st, t, p) for r in rows]
+        rows = [decide_one(r, ids, flat_rows, st, t, p) for r in rows]
         for i, r in enumerate(rows):
             assert key(r) == key(Row.from_agents(replace(nxt.agents, x=world.agents.x), i)), (t, i)
         new_x = nxt.agents.x.tolist()

@@ -240,11 +240,11 @@ def test_roster_and_bundle_round_trip_exactly_with_rows_by_id() -> None:
     r = wire.Roster(t=7, ids=(0, 3, 4), lockstep=False, wait=0.04)
     assert wire.decode_roster(r.encode(), N) == r
     b = bundle()
-    assert b.ids == [0, 3, 4] and b.x[0] == (1.0, 2.0) and len(b) == 3
+    assert b.ids == (0, 3, 4) and b.rows[:2] == (1.0, 2.0) and len(b) == 3
     assert wire.decode_bundle(b.encode(), L, N) == b
     assert wire.decode_bundle(wire.Bundle.of(7, []).encode(), L, N) == wire.Bundle.of(7, [])
     older = [state(id=1, t=5, offer=(3.0, 4.0, 2)), state(id=2)]  # real time: rows of older ticks
-    assert wire.decode_bundle(bundle(older).encode(), L, N).ticks == [5, 7]
+    assert wire.decode_bundle(bundle(older).encode(), L, N).ticks == (5, 7)
 
 
 def test_bad_rosters_are_refused() -> None:
@@ -282,4 +282,4 @@ def test_bad_bundles_are_refused_whole_with_a_reason() -> None:
         assert reason(wire.decode_bundle, raw, L, N) == why, what
     # The hub sends an empty slot's point (meaningless, so any finite one in a State) as (0, 0).
     empty = wire.decode_bundle(bundle([state(offer=(-5.0, 99.0, EMPTY))]).encode(), L, N)
-    assert empty.offer_t == [EMPTY] and empty.offer_p == [(0.0, 0.0)]
+    assert empty.offer_t == (EMPTY,) and empty.rows[2:] == (0.0, 0.0)

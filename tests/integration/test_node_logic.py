@@ -5,6 +5,7 @@ and membership changes behave as documented."""
 from __future__ import annotations
 
 from dataclasses import replace
+from typing import Any
 
 import numpy as np
 import pytest
@@ -135,7 +136,7 @@ def test_the_hub_follows_the_worlds_rosters_even_after_a_forged_or_restarted_one
 
     for item in (roster(5), state(0, 5), state(1, 5)):
         hub.handle(item)
-    assert hub.missing() == 0 and hub.bundle().ids == [0, 1]
+    assert hub.missing() == 0 and hub.bundle().ids == (0, 1)
     hub.handle(roster(10**6))  # forged: nothing will match it...
     hub.handle(roster(6))  # ...until the world's next Roster replaces it
     hub.handle(state(0, 6))
@@ -155,7 +156,7 @@ def test_lockstep_decisions_and_bundles_without_every_state_are_counted_partial(
     assert me.drops.as_dict() == {"partial": 1}
     hub = HubNode(p, wire.Keys("s"))
     hub.handle(("roster", wire.Keys("s").roster, wire.Roster(3, (0, 1), True, 0.5).encode()))
-    assert hub.bundle().ids == [] and hub.drops.as_dict() == {"partial": 1}
+    assert hub.bundle().ids == () and hub.drops.as_dict() == {"partial": 1}
     hub.handle(("roster", wire.Keys("s").roster, wire.Roster(4, (0, 1), False, 0.04).encode()))
     hub.bundle()  # real time: acting on what there is is the rule, not a shortfall
     assert hub.drops.as_dict() == {"partial": 1}
@@ -180,20 +181,33 @@ def test_realtime_ticks_close_on_schedule_but_give_agents_a_window_after_a_late_
     assert sch.close(obs_sent=9.5) == 10.5
 
 
-def test_candidates_from_a_real_time_bundle_are_its_recent_rows_with_the_agents_own_state() -> None:
+def neighbours_rows(rows: CandidateRows, me: int) -> list[tuple[Any, ...]]:
+    """The candidates other than `me`, row by row: all that a decision reads of them."""
+    assert list(rows.ids).count(me) == 1, "the agent holds its own place"
+    assert len(rows.rows) == 4 * len(rows.ids) == 4 * len(rows.share_t)
+    return [(i, *rows.rows[4 * q : 4 * q + 4], rows.share_t[q]) for q, i in enumerate(rows.ids) if i != me]
+
+
+def test_candidates_from_a_real_time_bundle_are_its_recent_rows_and_the_agent_itself() -> None:
     def st(i: int, t: int) -> wire.State:
         return wire.State(t, i, (1.0 + i, 2.0), 2.0, False, (0.0, 0.0, -(2**62)), (3.0, 1.0 + i, t - 1))
 
     bundle = wire.Bundle.of(9, [st(0, 9), st(2, 3), st(4, 8), st(5, 9)])
-    for me in (4, 3):  # in the bundle (its row is replaced) or not (its row is inserted)
+    for me in (4, 3):  # in the bundle or not (its place is inserted)
         own = st(me, 10)
         rows = CandidateRows.of_bundle(bundle, own, oldest=5)  # agent 2's row is too old
-        assert rows == CandidateRows.of_states([st(0, 9), st(5, 9), own] + ([] if me == 4 else [st(4, 8)]))
+        want = CandidateRows.of_states([st(0, 9), st(5, 9), own] + ([] if me == 4 else [st(4, 8)]))
+        assert neighbours_rows(rows, me) == neighbours_rows(want, me)
+        assert list(rows.ids) == list(want.ids)
         only = CandidateRows.of_bundle(bundle, own, oldest=0, allowed={0, 2})  # and itself
-        assert only == CandidateRows.of_states([st(0, 9), st(2, 3), own])
+        want = CandidateRows.of_states([st(0, 9), st(2, 3), own])
+        assert neighbours_rows(only, me) == neighbours_rows(want, me) and list(only.ids) == list(want.ids)
         everything = CandidateRows.of_bundle(bundle, own, oldest=0)
-        assert everything.ids == sorted({0, 2, 4, 5, me})
-        assert everything.share_t[everything.ids.index(me)] == 9
+        assert list(everything.ids) == sorted({0, 2, 4, 5, me})
+    # Inserted, its place holds its own state (never read, but well defined).
+    inserted = CandidateRows.of_bundle(bundle, st(3, 10), oldest=0)
+    q = list(inserted.ids).index(3)
+    assert (*inserted.rows[4 * q : 4 * q + 4], inserted.share_t[q]) == (4.0, 2.0, 3.0, 4.0, 9)
 
 
 def test_in_real_time_a_departed_agent_is_no_candidate_through_the_hub_either() -> None:
@@ -217,5 +231,5 @@ def test_in_real_time_a_departed_agent_is_no_candidate_through_the_hub_either() 
     via_hub.handle(("bundle", keys.hub_states, wire.Bundle.of(4, [st(i, 4) for i in range(4)]).encode()))
     for i in (1, 2, 3):
         direct.handle(("state", keys.state(i), st(i, 4).encode()))
-    assert via_hub.candidates() == direct.candidates()
-    assert via_hub.candidates().ids == [0, 1]
+    assert neighbours_rows(via_hub.candidates(), 0) == neighbours_rows(direct.candidates(), 0)
+    assert list(via_hub.candidates().ids) == list(direct.candidates().ids) == [0, 1]

@@ -140,8 +140,7 @@ def shared_memory_one(row: Row, t: int, params: Params) -> tuple[tuple[float, fl
 def decide_one(
     row: Row,
     cand_ids: Sequence[int],
-    cand_x: Sequence[Sequence[float]],
-    share_p: Sequence[Sequence[float]],
+    cand_rows: Sequence[float],
     share_t: Sequence[int],
     t: int,
     params: Params,
@@ -149,20 +148,21 @@ def decide_one(
     """Steps 4 to 8 for the row (agents.decide), after its step 3.
 
     The candidates (ids ascending, the row itself among them) are given as
-    parallel lists: ids, positions, offered points and their stamps.
+    parallel sequences: ids, `cand_rows` with four numbers per candidate
+    (x0, x1, offered p0, offered p1: the layout of the hub's Bundle) and the
+    offered stamps. The row's own candidate entry only gives its place: it
+    is never its own neighbour, and it offers itself its own memory.
     """
     me = row.id
     x0, x1 = row.x
     memory = params.memory
     m = len(cand_ids)
+    xs = cand_rows[0::4]
+    ys = cand_rows[1::4]
 
     # 4. agents.neighbours: squared distances (candidate minus self), self at
     # +inf, a stable sort (ties: the lower index, so the lower id), the first kk.
-    d2 = []
-    for c in cand_x:
-        dx = c[0] - x0
-        dy = c[1] - x1
-        d2.append(dx * dx + dy * dy)
+    d2 = [(a - x0) * (a - x0) + (b - x1) * (b - x1) for a, b in zip(xs, ys, strict=True)]
     j = -1
     try:
         while True:
@@ -188,8 +188,7 @@ def decide_one(
             tj = share_t[j] if _valid(share_t[j], t, memory) else NONE
             if tj > best_t:
                 best_j, best_t = j, tj
-        bp = share_p[best_j]
-        best_p = (float(bp[0]), float(bp[1]))
+        best_p = (float(cand_rows[4 * best_j + 2]), float(cand_rows[4 * best_j + 3]))
     else:
         best_t = NONE
         best_p = (0.0, 0.0)
@@ -225,9 +224,8 @@ def decide_one(
     sx = 0.0
     sy = 0.0
     for j in sorted(nbr):
-        c = cand_x[j]
-        dx = x0 - c[0]
-        dy = x1 - c[1]
+        dx = x0 - xs[j]
+        dy = x1 - ys[j]
         r = math.sqrt(dx * dx + dy * dy)
         w = _power(1.0 / (R_FLOOR if r < R_FLOOR else r), d + 1)  # np.maximum keeps a NaN
         sx = sx + w * dx

@@ -24,7 +24,7 @@ from __future__ import annotations
 
 import bisect
 from collections.abc import Iterable, Mapping, Sequence
-from dataclasses import dataclass, replace
+from dataclasses import dataclass
 
 import numpy as np
 
@@ -68,7 +68,11 @@ class AgentLogic:
     def observe(self, obs: Obs) -> State:
         """Step 3 on the world's observation; returns what to publish."""
         p, t = self.params, obs.t
-        mem = self.fresh(obs.x) if self.mem is None or obs.joined else replace(self.mem, x=obs.x)
+        m = self.mem
+        if m is None or obs.joined:
+            mem = self.fresh(obs.x)
+        else:  # as dataclasses.replace(m, x=obs.x), which costs ten times more
+            mem = one.Row(m.id, obs.x, m.v, m.a_r, m.p_self, m.t_self, m.p_att, m.t_att, m.tracking)
         mem = one.sight_one(mem, [(a, b) for _, a, b in sorted(obs.targets)], t, p)
         share_p, share_t = one.shared_memory_one(mem, t, p)
         self.mem = mem
@@ -82,60 +86,66 @@ class AgentLogic:
         """Steps 4 to 8 from the candidates' rows (this agent's included)."""
         assert self.mem is not None and t == self.t, "decide() follows observe() of the same tick"
         reported = self.mem.tracking
-        self.mem = one.decide_one(self.mem, cands.ids, cands.x, cands.share_p, cands.share_t, t, self.params)
+        self.mem = one.decide_one(self.mem, cands.ids, cands.rows, cands.share_t, t, self.params)
         return Cmd(t=t, id=self.id, v=self.mem.v, s=reported)
 
 
 @dataclass(slots=True)
 class CandidateRows:
-    """The rows an agent picks its neighbours from, as plain lists sorted by id.
+    """The rows an agent picks its neighbours from, sorted by id, the agent among them.
 
-    Lists, not arrays: one agent's step runs on Python floats.
+    `rows` is flat, four numbers per candidate (x0, x1, offered p0, p1), and
+    `share_t` the offered stamps: the layout of a Bundle, so that an agent
+    deciding on the hub's bundle reads its columns as they were decoded.
+    Python sequences, not arrays: one agent's step runs on Python floats.
     """
 
-    ids: list[int]
-    x: list[tuple[float, float]]
-    share_p: list[tuple[float, float]]
-    share_t: list[int]
+    ids: Sequence[int]
+    rows: Sequence[float]
+    share_t: Sequence[int]
 
     @classmethod
     def of_states(cls, states: Iterable[State]) -> CandidateRows:
-        rows = sorted(states, key=lambda st: st.id)
-        return cls(
-            ids=[st.id for st in rows],
-            x=[st.x for st in rows],
-            share_p=[(st.offer[0], st.offer[1]) for st in rows],
-            share_t=[st.offer[2] for st in rows],
-        )
+        ordered = sorted(states, key=lambda st: st.id)
+        rows: list[float] = []
+        for st in ordered:
+            rows += (st.x[0], st.x[1], st.offer[0], st.offer[1])
+        return cls([st.id for st in ordered], rows, [st.offer[2] for st in ordered])
 
     @classmethod
     def of_bundle(
         cls, bundle: Bundle, own: State, oldest: int, allowed: set[int] | None = None
     ) -> CandidateRows:
         """The bundle's rows of tick `oldest` or newer (and, given `allowed`, of
-        those ids only), with `own` in place of its own row."""
+        those ids only), and the agent itself.
+
+        The agent's own row is taken from `own` when the bundle leaves it out
+        and otherwise left as the hub sent it: `decide_one` needs its place
+        among the candidates but never reads it (an agent is not its own
+        neighbour, and it offers itself its local memory).
+        """
         me = own.id
         b = bundle
         every = (not b.ticks or min(b.ticks) >= oldest) and (allowed is None or allowed.issuperset(b.ids))
-        if every:  # always so in lockstep: copies, in C
-            out = cls(b.ids.copy(), b.x.copy(), b.offer_p.copy(), b.offer_t.copy())
+        if every:  # always so in lockstep: the bundle's own columns
+            q = bisect.bisect_left(b.ids, me)
+            if q < len(b.ids) and b.ids[q] == me:
+                return cls(b.ids, b.rows, b.offer_t)
+            ids, rows, share_t = list(b.ids), list(b.rows), list(b.offer_t)
         else:
-            out = cls([], [], [], [])
-            for i, tk, x, p, st in zip(b.ids, b.ticks, b.x, b.offer_p, b.offer_t, strict=True):
-                if tk >= oldest and (allowed is None or i in allowed):
-                    out.ids.append(i)
-                    out.x.append(x)
-                    out.share_p.append(p)
-                    out.share_t.append(st)
-        q = bisect.bisect_left(out.ids, me)
-        if q < len(out.ids) and out.ids[q] == me:  # its own row: replaced by the local copy
-            out.x[q], out.share_p[q], out.share_t[q] = own.x, own.offer[:2], own.offer[2]
-        else:
-            out.ids.insert(q, me)
-            out.x.insert(q, own.x)
-            out.share_p.insert(q, own.offer[:2])
-            out.share_t.insert(q, own.offer[2])
-        return out
+            ids, rows, share_t = [], [], []
+            for q, (i, tk, st) in enumerate(zip(b.ids, b.ticks, b.offer_t, strict=True)):
+                if i == me or (tk >= oldest and (allowed is None or i in allowed)):
+                    ids.append(i)
+                    rows += b.rows[4 * q : 4 * q + 4]
+                    share_t.append(st)
+            q = bisect.bisect_left(ids, me)
+            if q < len(ids) and ids[q] == me:
+                return cls(ids, rows, share_t)
+        ids.insert(q, me)
+        rows[4 * q : 4 * q] = (own.x[0], own.x[1], own.offer[0], own.offer[1])
+        share_t.insert(q, own.offer[2])
+        return cls(ids, rows, share_t)
 
 
 class StateStore:

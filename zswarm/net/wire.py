@@ -39,13 +39,11 @@ equals the id in its key. Each failure raises `WireError` with a short
 
 from __future__ import annotations
 
-import array
 import itertools
 import math
 import operator
 import re
 import struct
-import sys
 from collections import Counter
 from dataclasses import dataclass
 from typing import Any
@@ -271,8 +269,14 @@ def _check_id(got: int, key_id: int, n_agents: int, name: str) -> int:
     return got
 
 
+# One Packer for the process: `packb` builds a Packer, with a 256 KiB
+# buffer, at every call (half of a State's encoding time). `pack` holds the
+# GIL from start to end (no Python hooks are set), so threads cannot interleave.
+_packer = msgpack.Packer(use_bin_type=True, autoreset=True)
+
+
 def _pack(fields: list[Any]) -> bytes:
-    out: bytes = msgpack.packb(fields, use_bin_type=True)
+    out: bytes = _packer.pack(fields)
     return out
 
 
@@ -306,7 +310,43 @@ class Obs:
         )  # fmt: skip
 
 
+_OBS_TYPES = (int, int, int, int, float, float, list, list, bool, bool, float)
+_INT_ONLY = {int}
+
+
 def decode_obs(raw: bytes, key_id: int, arena: float, n_agents: int, n_targets: int) -> Obs:
+    # Every agent decodes one a tick, right after it wakes, when every
+    # distinct check costs cache misses: a fast path for the common, valid
+    # message in one condition, as decode_state; anything it does not accept
+    # goes through the checked path, which names what is wrong.
+    try:
+        m = msgpack.unpackb(raw) if len(raw) <= MAX_BYTES else None
+    except Exception:
+        m = None
+    if type(m) is list and len(m) == 11 and tuple(map(type, m)) == _OBS_TYPES:
+        _, kind, t, i, x0, x1, seen, roster, joined, lockstep, wait = m
+        if (
+            m[0] == VERSION and kind == OBS and i == key_id and 0 <= i < n_agents and 0 <= t < 2**62
+            and 0.0 <= x0 <= arena and 0.0 <= x1 <= arena and 0.0 <= wait <= 60.0
+            and len(seen) <= n_targets
+            and (not roster or (set(map(type, roster)) <= _INT_ONLY and min(roster) >= 0
+                                and max(roster) < n_agents))
+        ):  # fmt: skip
+            targets = []
+            for tp in seen:
+                if not (type(tp) is list and len(tp) == 3):
+                    break
+                j, y0, y1 = tp
+                if not (type(j) is int and 0 <= j < n_targets and type(y0) is float and type(y1) is float
+                        and 0.0 <= y0 <= arena and 0.0 <= y1 <= arena):  # fmt: skip
+                    break
+                targets.append((j, y0, y1))
+            else:
+                return Obs(t, i, (x0, x1), tuple(targets), tuple(roster), joined, lockstep, wait)
+    return _decode_obs_checked(raw, key_id, arena, n_agents, n_targets)
+
+
+def _decode_obs_checked(raw: bytes, key_id: int, arena: float, n_agents: int, n_targets: int) -> Obs:
     m = _unpack(raw, OBS, 9, "Obs")
     t = _tick(m[2])
     i = _check_id(_int(m[3], "id"), key_id, n_agents, "Obs")
@@ -543,9 +583,20 @@ def decode_roster(raw: bytes, n_agents: int) -> Roster:
 # A Bundle's columns, little-endian: int64 (id, tick, offer stamp) and
 # float64 (x0, x1, offer p0, offer p1) per row.
 _BUNDLE_INTS, _BUNDLE_FLOATS = 3, 4
-_INTS_ROW, _FLOATS_ROW = struct.Struct("<3q"), struct.Struct("<4d")
-_BIG_ENDIAN = sys.byteorder == "big"
-Pair = tuple[float, float]
+_bundle_structs: dict[int, tuple[struct.Struct, struct.Struct]] = {}
+
+
+def _bundle_struct(n: int) -> tuple[struct.Struct, struct.Struct]:
+    """The two column layouts of an n-row Bundle (a handful of n per process)."""
+    got = _bundle_structs.get(n)
+    if got is None:
+        if len(_bundle_structs) >= 64:
+            _bundle_structs.clear()
+        got = _bundle_structs[n] = (
+            struct.Struct(f"<{_BUNDLE_INTS * n}q"),
+            struct.Struct(f"<{_BUNDLE_FLOATS * n}d"),
+        )
+    return got
 
 
 @dataclass(frozen=True, slots=True)
@@ -555,50 +606,44 @@ class Bundle:
     One row per agent, ascending ids, with what another agent's decision
     reads of its State (steps 4-5): its pose and the memory it offers
     (`ticks` holds each State's own t: t itself in lockstep, the newest one
-    in real time). An empty slot's point means nothing and is sent as (0, 0).
+    in real time). `rows` is flat, four numbers per row: x0, x1, offer p0,
+    offer p1; an empty slot's point means nothing and is sent as (0, 0).
     The rest of a State (a_r, S, own sighting) is only ever used by the agent
-    itself, so the hub leaves it out: less to send and to check. Columns are
-    plain lists: an agent decodes the whole bundle with a few C-level array
-    operations (`array.array`), and its one-agent step takes Python floats.
-    (numpy columns cost more: a process woken for each message pays for
-    every library it touches.)
+    itself, so the hub leaves it out: less to send and to check.
+
+    Why flat tuples: an agent decodes a bundle right after it wakes, when
+    every object it builds and every distinct operation costs cache misses
+    (measured in situ: 89-108 µs for the former columns of pairs, 56 µs for
+    these). Two `struct` unpacks give the columns, its one-agent step reads
+    them by index, and nothing is copied or regrouped on the way.
     """
 
     t: int
-    ids: list[int]
-    ticks: list[int]
-    x: list[Pair]
-    offer_p: list[Pair]
-    offer_t: list[int]
+    ids: tuple[int, ...]
+    ticks: tuple[int, ...]
+    rows: tuple[float, ...]
+    offer_t: tuple[int, ...]
 
     @classmethod
     def of(cls, t: int, states: list[State]) -> Bundle:
         """The bundle of these (already validated) states, sorted by id."""
-        rows = sorted(states, key=lambda st: st.id)
+        ordered = sorted(states, key=lambda st: st.id)
+        rows: list[float] = []
+        for st in ordered:
+            rows += (*st.x, *st.offer[:2]) if st.offer[2] != NONE_STAMP else (*st.x, 0.0, 0.0)
         return cls(
-            t, [st.id for st in rows], [st.t for st in rows], [st.x for st in rows],
-            [st.offer[:2] if st.offer[2] != NONE_STAMP else (0.0, 0.0) for st in rows],
-            [st.offer[2] for st in rows],
+            t, tuple(st.id for st in ordered), tuple(st.t for st in ordered), tuple(rows),
+            tuple(st.offer[2] for st in ordered),
         )  # fmt: skip
 
     def __len__(self) -> int:
         return len(self.ids)
 
     def encode(self) -> bytes:
-        rows = zip(self.ids, self.ticks, self.offer_t, strict=True)
-        ints = b"".join(_INTS_ROW.pack(*r) for r in rows)
-        floats = b"".join(
-            _FLOATS_ROW.pack(x[0], x[1], f[0], f[1]) for x, f in zip(self.x, self.offer_p, strict=True)
-        )
-        return _pack([VERSION, BUNDLE, self.t, len(self.ids), ints, floats])
-
-
-def _column(raw: bytes, code: str) -> array.array[Any]:
-    col = array.array(code)
-    col.frombytes(raw)
-    if _BIG_ENDIAN:
-        col.byteswap()
-    return col
+        n = len(self.ids)
+        ints_layout, floats_layout = _bundle_struct(n)
+        ints = [v for row in zip(self.ids, self.ticks, self.offer_t, strict=True) for v in row]
+        return _pack([VERSION, BUNDLE, self.t, n, ints_layout.pack(*ints), floats_layout.pack(*self.rows)])
 
 
 def decode_bundle(raw: bytes, arena: float, n_agents: int) -> Bundle:
@@ -613,30 +658,25 @@ def decode_bundle(raw: bytes, arena: float, n_agents: int) -> Bundle:
     if not 0 <= n <= n_agents:
         raise WireError("shape", f"Bundle of {n} rows for at most N = {n_agents} agents")
     ib, fb = m[4], m[5]
-    if not (type(ib) is bytes and len(ib) == 8 * _BUNDLE_INTS * n and type(fb) is bytes
-            and len(fb) == 8 * _BUNDLE_FLOATS * n):  # fmt: skip
+    ints_layout, floats_layout = _bundle_struct(n)
+    if not (type(ib) is bytes and len(ib) == ints_layout.size and type(fb) is bytes
+            and len(fb) == floats_layout.size):  # fmt: skip
         raise WireError("shape", f"Bundle columns are not {n} rows of the documented layout")
-    ints, floats = _column(ib, "q"), _column(fb, "d")
-    ids, ticks, stamps = (ints[c::_BUNDLE_INTS] for c in range(_BUNDLE_INTS))
+    ints, rows = ints_layout.unpack(ib), floats_layout.unpack(fb)
+    ids, ticks, stamps = ints[0::3], ints[1::3], ints[2::3]
     if n and (ids[0] < 0 or ids[-1] >= n_agents or not all(map(operator.lt, ids, ids[1:]))):
         raise WireError("id", f"Bundle ids are not ascending ids in [0, {n_agents})")
     if n and (min(ticks) < 0 or max(ticks) > t):
         raise WireError("time", f"a Bundle row's tick is not in [0, t={t}]")
-    total = sum(floats)
+    total = sum(rows)
     if total - total != 0.0:  # NaN or infinity somewhere (or a sum beyond any arena)
         raise WireError("nonfinite", "a Bundle number is NaN or infinite")
-    # Every number is a coordinate (empty slots hold (0, 0)); one sort gives
-    # the smallest and the largest, cheaper than min and max of each column.
-    ordered = sorted(floats)
-    if n and (ordered[0] < 0.0 or ordered[-1] > arena):
+    # Every number is a coordinate (empty slots hold (0, 0)), and all are finite.
+    if n and (min(rows) < 0.0 or max(rows) > arena):
         raise WireError("arena", f"a Bundle pose or shared memory is outside the arena [0, {arena}]^2")
     # Each stamp is empty or a tick in [0, its row's tick].
     if stamps.count(NONE_STAMP) + sum(map(operator.ge, stamps, itertools.repeat(0))) != n or any(
         map(operator.gt, stamps, ticks)
     ):
         raise WireError("time", "a Bundle shared-memory stamp is neither empty nor a tick in [0, its t]")
-    x0, x1, f0, f1 = (floats[c::_BUNDLE_FLOATS] for c in range(_BUNDLE_FLOATS))
-    return Bundle(
-        t, ids.tolist(), ticks.tolist(), list(zip(x0, x1, strict=True)), list(zip(f0, f1, strict=True)),
-        stamps.tolist(),
-    )  # fmt: skip
+    return Bundle(t, ids, ticks, rows, stamps)
