@@ -233,3 +233,35 @@ def test_in_real_time_a_departed_agent_is_no_candidate_through_the_hub_either() 
         direct.handle(("state", keys.state(i), st(i, 4).encode()))
     assert neighbours_rows(via_hub.candidates(), 0) == neighbours_rows(direct.candidates(), 0)
     assert list(via_hub.candidates().ids) == list(direct.candidates().ids) == [0, 1]
+
+
+def test_missing_states_kept_up_to_date_equal_a_fresh_count_after_any_events() -> None:
+    """StateStore.missing caches its answer per roster tuple and updates it as
+    states, departures and returns come; a fresh count must always agree."""
+    rng = np.random.default_rng(11)
+
+    def fresh_count(store: StateStore, roster: tuple[int, ...]) -> int:
+        have = store.by_tick.get(store.t, {})
+        return sum(1 for i in roster if i != store.skip and i not in have and i not in store.gone)
+
+    for trial in range(200):
+        store = StateStore(skip=int(rng.integers(0, 8)) if trial % 2 else None)
+        t = 0
+        store.begin(t)
+        roster = tuple(sorted(set(rng.integers(0, 8, 6).tolist())))
+        for step in range(40):
+            event = rng.integers(0, 6)
+            i = int(rng.integers(0, 8))
+            if event == 0:
+                t += 1
+                store.begin(t)
+                roster = tuple(sorted(set(rng.integers(0, 8, 6).tolist())))
+            elif event == 1:
+                store.presence(i, bool(rng.integers(0, 2)))
+            else:  # a state of this tick or one ahead
+                state = wire.State(t + int(rng.integers(0, 2)), i, (1.0, 1.0), 2.0, False,
+                                   (0.0, 0.0, wire.NONE_STAMP), (0.0, 0.0, wire.NONE_STAMP))  # fmt: skip
+                store.add(state)
+            assert store.missing(roster) == fresh_count(store, roster), trial
+            if step % 10 == 9:  # not a tuple: counted afresh (and the next tuple call too)
+                assert store.missing(list(roster)) == fresh_count(store, roster), trial

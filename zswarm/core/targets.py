@@ -15,7 +15,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from zswarm.core.agents import pair_weight, power
-from zswarm.core.state import F64, I64, Targets, draw_waypoints
+from zswarm.core.state import F64, Targets, draw_waypoints
 from zswarm.params import Params
 
 
@@ -145,7 +145,8 @@ def move_targets(targets: Targets, x: F64, d2: F64, t: int, params: Params) -> T
     return tg
 
 
-def visible_targets(y: F64, x: F64, params: Params) -> list[I64]:
+def visible_targets(y: F64, x: F64, params: Params) -> list[list[int]]:
     """For each agent, the indices of targets within rho of it (what it is told)."""
     within = contact_d2(y, x) <= params.radius * params.radius  # (J, N)
-    return [np.flatnonzero(within[:, i]) for i in range(x.shape[0])]
+    # One conversion, not a numpy call per agent (the world runs this every tick).
+    return [[m for m, seen in enumerate(row) if seen] for row in within.T.tolist()]

@@ -162,6 +162,11 @@ class StateStore:
         self.by_tick: dict[int, dict[int, State]] = {}
         self.newest: dict[int, State] = {}
         self.gone: set[int] = set()  # agents whose latest liveliness event is a departure
+        # What missing() found for the roster tuple `_waiting_for`, kept up to
+        # date as states and departures come: asked after every state, it
+        # would otherwise cost N^2 steps a tick (the hub's largest cost).
+        self._waiting: set[int] | None = None
+        self._waiting_for: tuple[int, ...] | None = None
 
     def add(self, st: State) -> None:
         """Keep a state; one from further ahead than FUTURE_TICKS raises WireError('time')."""
@@ -175,8 +180,11 @@ class StateStore:
             self.newest[st.id] = st
         if self.t <= st.t:
             self.by_tick.setdefault(st.t, {})[st.id] = st
+            if st.t == self.t and self._waiting is not None:
+                self._waiting.discard(st.id)
             if len(self.by_tick) > FUTURE_TICKS + 1:
                 del self.by_tick[min(self.by_tick)]
+                self._waiting = None
 
     def begin(self, t: int) -> None:
         """Gather for tick t from now on; forget older ticks.
@@ -188,20 +196,31 @@ class StateStore:
             self.by_tick.clear()
             self.newest.clear()
         self.t = t
+        self._waiting = None
         for old in [u for u in self.by_tick if u < t]:
             del self.by_tick[old]
 
     def presence(self, i: int, present: bool) -> None:
         if present:
             self.gone.discard(i)
+            self._waiting = None  # it may be waited for again
         else:
             self.gone.add(i)
             self.newest.pop(i, None)
+            if self._waiting is not None:
+                self._waiting.discard(i)
 
     def missing(self, roster: Iterable[int]) -> int:
-        """Roster agents (not known to have left) whose state of tick t is not here."""
-        have = self.by_tick.get(self.t, {})
-        return sum(1 for i in roster if i != self.skip and i not in have and i not in self.gone)
+        """Roster agents (not known to have left) whose state of tick t is not here.
+
+        For a tuple (a message's roster, which cannot change) the answer is
+        kept and updated; any other iterable is counted afresh.
+        """
+        if self._waiting is None or roster is not self._waiting_for:
+            have, gone = self.by_tick.get(self.t, {}), self.gone
+            self._waiting = {i for i in roster if i != self.skip and i not in have and i not in gone}
+            self._waiting_for = roster if type(roster) is tuple else None
+        return len(self._waiting)
 
     def gathered(self, roster: Iterable[int], lockstep: bool) -> list[State]:
         """Lockstep: the roster's states of tick t. Real time: the newest of each
@@ -237,21 +256,15 @@ class WorldLogic:
         d2 = contact_d2(self.targets.y, x)
         self.covered = coverage(d2, p)
         self.targets = move_targets(self.targets, x, d2, self.t, p)
-        y = self.targets.y
-        seen = visible_targets(y, x, p)
+        seen = visible_targets(self.targets.y, x, p)
+        # Python floats once for all (indexing numpy per agent costs more).
+        xl, yl = x.tolist(), self.targets.y.tolist()
+        t, roster, previous = self.t, self.roster, self.previous
         return [
-            Obs(
-                t=self.t,
-                id=i,
-                x=(float(x[q, 0]), float(x[q, 1])),
-                targets=tuple((int(m), float(y[m, 0]), float(y[m, 1])) for m in seen[q]),
-                roster=self.roster,
-                joined=i not in self.previous,
-                lockstep=lockstep,
-                wait=wait,
-            )
-            for q, i in enumerate(self.roster)
-        ]
+            Obs(t, i, (xl[q][0], xl[q][1]), tuple((m, yl[m][0], yl[m][1]) for m in seen[q]), roster,
+                i not in previous, lockstep, wait)
+            for q, i in enumerate(roster)
+        ]  # fmt: skip
 
     def advance(self, cmds: Mapping[int, Cmd]) -> tuple[StepFacts, list[bool]]:
         """Step 9 for the roster with the given commands; t += 1.
@@ -261,13 +274,13 @@ class WorldLogic:
         """
         p = self.params
         idx = np.array(self.roster, dtype=np.int64)
-        v = np.zeros((len(idx), 2))
+        velocities: list[tuple[float, float]] = []
         s = []
-        for q, i in enumerate(self.roster):
+        for i in self.roster:
             c = cmds.get(i)
-            if c is not None:
-                v[q] = c.v
+            velocities.append(c.v if c is not None else (0.0, 0.0))
             s.append(bool(c is not None and c.s))
+        v = np.array(velocities, dtype=np.float64).reshape(-1, 2)
         speed = np.sqrt(v[:, 0] * v[:, 0] + v[:, 1] * v[:, 1])
         over = speed > p.v_agent * (1.0 + SPEED_TOLERANCE)
         if over.any():

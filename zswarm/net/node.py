@@ -292,6 +292,8 @@ class Inbox:
             return None
 
     def get_nowait(self) -> Item | None:
+        if self.q.empty():  # the common case, once per message: cheaper than a raised Empty
+            return None
         try:
             return self.q.get_nowait()
         except queue.Empty:
@@ -310,14 +312,24 @@ class Waker:
     A channel's blocking `recv()` has no timeout (zenoh-python only checks
     signals every 100 ms inside it), so a deadline needs a sample: this
     thread puts one, session-local (it never leaves the process), on the key
-    of the channel being waited on. Arming costs two uncontended lock
-    operations; the thread is only notified when a deadline comes earlier
-    than the one it already sleeps towards, so at high tick rates (deadlines
-    that keep moving later) it wakes a few times a second, not per tick.
+    of the channel being waited on. The thread is only notified when a
+    deadline comes earlier than the one it already sleeps towards, so at
+    high tick rates (deadlines that keep moving later) it wakes a few times
+    a second, not per tick.
+
+    Arming is one uncontended C-level lock, and nothing is undone after the
+    wait: the first Python code after a wake-up runs on cold caches, and a
+    disarm there cost about 20 µs a wait (measured in situ, N = 50). So
+    after `recv` returns the armed channel and deadline are stale until the
+    next `arm`; if a stale deadline passes first, or a poke comes, one
+    wake-up sample lands in a channel nobody waits on, and its next read
+    skips it (`poll`) or returns None ("woken": look at your events), which
+    costs one more turn of the loop and nothing else.
     """
 
     def __init__(self) -> None:
-        self._cond = threading.Condition()
+        self._lock = threading.Lock()
+        self._cond = threading.Condition(self._lock)
         self._armed: Channel | None = None
         self._deadline = math.inf
         self._target = -math.inf  # when the thread wakes next (-inf: it is running)
@@ -328,7 +340,7 @@ class Waker:
 
     def arm(self, ch: Channel, deadline: float) -> bool:
         """Before blocking in `ch`; False if a poke is pending (do not block)."""
-        with self._cond:
+        with self._lock:
             if self._poked:
                 self._poked = False
                 return False
@@ -337,28 +349,34 @@ class Waker:
                 self._cond.notify()
         return True
 
-    def disarm(self) -> None:
-        with self._cond:
-            self._armed, self._deadline = None, math.inf
-
     def poke(self) -> None:
-        """From any thread: have the main thread look at its events now."""
-        with self._cond:
-            ch, self._armed = self._armed, None
-            if ch is None:
-                self._poked = True
-                return
-        ch.wake()
+        """From any thread: have the main thread look at its events now.
+
+        The flag covers a main thread that is not blocked yet (its next `arm`
+        refuses); the wake-up covers one that is.
+        """
+        with self._lock:
+            self._poked = True
+            ch = self._armed
+        if ch is not None:
+            with contextlib.suppress(Exception):  # a session closing under it
+                ch.wake()
+
+    def forget(self, ch: Channel) -> None:
+        """`ch` is closing: never wake it again."""
+        with self._lock:
+            if self._armed is ch:
+                self._armed, self._deadline = None, math.inf
 
     def stop(self) -> None:
-        with self._cond:
+        with self._lock:
             self._stopped = True
             self._cond.notify()
         self._thread.join(1.0)
 
     def _run(self) -> None:
         while True:
-            with self._cond:
+            with self._lock:
                 if self._stopped:
                     return
                 now = time.monotonic()
@@ -395,6 +413,7 @@ class Channel:
             key_expr.replace("*", "_wake"), allowed_destination=zenoh.Locality.SESSION_LOCAL
         )
         self._token = os.urandom(16)  # no remote sample can look like a wake-up
+        self._key = key_expr if "*" not in key_expr else None
         self._waker = waker
 
     def wake(self) -> None:
@@ -402,7 +421,11 @@ class Channel:
 
     def _unpack(self, sample: zenoh.Sample) -> tuple[str, bytes] | None:
         raw = sample.payload.to_bytes()
-        return None if raw == self._token else (str(sample.key_expr), raw)
+        if raw == self._token:
+            return None
+        # A key without wildcards is the only key its samples can carry, and
+        # building it from the sample costs two Zenoh objects per message.
+        return (self._key or str(sample.key_expr)), raw
 
     def poll(self) -> tuple[str, bytes] | None:
         """A waiting sample, if any, without blocking."""
@@ -418,14 +441,12 @@ class Channel:
         if sample is None:
             if time.monotonic() >= until or not self._waker.arm(self, until):
                 return None
-            try:
-                sample = self.sub.recv()
-            finally:
-                self._waker.disarm()
+            sample = self.sub.recv()  # not disarmed after: see Waker
         return self._unpack(sample)
 
     def close(self) -> None:
         """Main thread only, never while it is in `recv` (ZENOH-NOTES)."""
+        self._waker.forget(self)
         self.sub.undeclare()
         self._wake.undeclare()
 

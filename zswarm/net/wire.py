@@ -306,7 +306,7 @@ class Obs:
     def encode(self) -> bytes:
         return _pack(
             [VERSION, OBS, self.t, self.id, self.x[0], self.x[1],
-             [list(tp) for tp in self.targets], list(self.roster), self.joined, self.lockstep, self.wait]
+             self.targets, self.roster, self.joined, self.lockstep, self.wait]
         )  # fmt: skip
 
 
@@ -450,7 +450,27 @@ class Cmd:
         return _pack([VERSION, CMD, self.t, self.id, self.v[0], self.v[1], self.s])
 
 
+_CMD_TYPES = (int, int, int, int, float, float, bool)
+
+
 def decode_cmd(raw: bytes, key_id: int, n_agents: int) -> Cmd:
+    # The world decodes N a tick, on the tick's critical path: a fast path for
+    # the common, valid message, as decode_state.
+    try:
+        m = msgpack.unpackb(raw) if len(raw) <= MAX_BYTES else None
+    except Exception:
+        m = None
+    if type(m) is list and len(m) == 7 and tuple(map(type, m)) == _CMD_TYPES:
+        _, kind, t, i, v0, v1, s = m
+        if (
+            m[0] == VERSION and kind == CMD and i == key_id and 0 <= i < n_agents and 0 <= t < 2**62
+            and _isfinite(v0) and _isfinite(v1)
+        ):  # fmt: skip
+            return Cmd(t, i, (v0, v1), s)
+    return _decode_cmd_checked(raw, key_id, n_agents)
+
+
+def _decode_cmd_checked(raw: bytes, key_id: int, n_agents: int) -> Cmd:
     m = _unpack(raw, CMD, 5, "Cmd")
     t = _tick(m[2])
     i = _check_id(_int(m[3], "id"), key_id, n_agents, "Cmd")

@@ -1,0 +1,95 @@
+"""`node.Channel` and `node.Waker` on a real Zenoh session of this process
+alone (peer mode, listening on nothing, scouting off): deadlines, pokes, and
+the wake-up samples left behind by a stale arm (the Waker never disarms)."""
+
+from __future__ import annotations
+
+import threading
+import time
+from collections.abc import Iterator
+
+import pytest
+import zenoh
+
+from zswarm.net import node
+
+
+@pytest.fixture()
+def session() -> Iterator[zenoh.Session]:
+    conf = zenoh.Config()
+    conf.insert_json5("mode", '"peer"')
+    conf.insert_json5("listen/endpoints", "[]")
+    conf.insert_json5("connect/endpoints", "[]")
+    conf.insert_json5("scouting/multicast/enabled", "false")
+    conf.insert_json5("scouting/gossip/enabled", "false")
+    s = zenoh.open(conf)
+    try:
+        yield s
+    finally:
+        s.close()
+
+
+@pytest.fixture()
+def waker() -> Iterator[node.Waker]:
+    w = node.Waker()
+    try:
+        yield w
+    finally:
+        w.stop()
+
+
+def test_recv_returns_a_sample_its_key_or_none_at_the_deadline(
+    session: zenoh.Session, waker: node.Waker
+) -> None:
+    exact = node.Channel(session, "t/obs/3", waker, 4)
+    wild = node.Channel(session, "t/agent/*/state", waker, 4)
+    session.put("t/obs/3", b"one")
+    session.put("t/agent/7/state", b"two")
+    assert exact.recv(time.monotonic() + 5) == ("t/obs/3", b"one")
+    assert wild.recv(time.monotonic() + 5) == ("t/agent/7/state", b"two")
+    began = time.monotonic()
+    assert exact.recv(began + 0.2) is None
+    waited = time.monotonic() - began
+    assert 0.19 <= waited < 1.0, waited
+    assert exact.recv(time.monotonic() - 1) is None  # a deadline already past: no wait at all
+
+
+def test_a_poke_before_or_during_the_wait_returns_at_once(session: zenoh.Session, waker: node.Waker) -> None:
+    ch = node.Channel(session, "t/obs/1", waker, 4)
+    waker.poke()
+    began = time.monotonic()
+    assert ch.recv(began + 5) is None
+    assert time.monotonic() - began < 0.5
+    timer = threading.Timer(0.2, waker.poke)
+    timer.start()
+    try:
+        began = time.monotonic()
+        assert ch.recv(began + 5) is None
+        assert 0.15 <= time.monotonic() - began < 2.0
+    finally:
+        timer.cancel()
+
+
+def test_a_stale_arm_costs_at_most_one_empty_return_and_never_a_sample(
+    session: zenoh.Session, waker: node.Waker
+) -> None:
+    ch = node.Channel(session, "t/obs/2", waker, 8)
+    session.put("t/obs/2", b"a")
+    assert ch.recv(time.monotonic() + 0.1) == ("t/obs/2", b"a")  # armed only if it had to wait
+    other = node.Channel(session, "t/hub/states", waker, 8)
+    threading.Timer(0.05, lambda: session.put("t/hub/states", b"b")).start()
+    assert other.recv(time.monotonic() + 0.15) == ("t/hub/states", b"b")  # waited, so armed
+    time.sleep(0.3)  # the stale deadline passes: a wake-up sample lands in `other`
+    session.put("t/hub/states", b"c")
+    assert other.poll() == ("t/hub/states", b"c")  # poll skips wake-ups
+    session.put("t/hub/states", b"d")
+    got = [other.recv(time.monotonic() + 1) for _ in range(2)]
+    assert ("t/hub/states", b"d") in got and all(g is None or g == ("t/hub/states", b"d") for g in got)
+    # A closed channel is never woken again, by a deadline or a poke.
+    threading.Timer(0.05, lambda: session.put("t/obs/2", b"e")).start()
+    assert ch.recv(time.monotonic() + 0.1) == ("t/obs/2", b"e")
+    ch.close()  # it was the armed one: a poke now must not touch it, and stays pending
+    waker.poke()
+    began = time.monotonic()
+    assert other.recv(began + 5) is None
+    assert time.monotonic() - began < 0.5
