@@ -13,6 +13,8 @@ import zenoh
 
 from zswarm.net import node
 
+pytestmark = pytest.mark.integration
+
 
 @pytest.fixture()
 def session() -> Iterator[zenoh.Session]:
