@@ -20,6 +20,7 @@ the stepped agent among them.
 
 from __future__ import annotations
 
+import bisect
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass
@@ -163,13 +164,10 @@ def decide_one(
     # 4. agents.neighbours: squared distances (candidate minus self), self at
     # +inf, a stable sort (ties: the lower index, so the lower id), the first kk.
     d2 = [(a - x0) * (a - x0) + (b - x1) * (b - x1) for a, b in zip(xs, ys, strict=True)]
-    j = -1
-    try:
-        while True:
-            j = cand_ids.index(me, j + 1)
-            d2[j] = _INF
-    except ValueError:
-        pass
+    j = bisect.bisect_left(cand_ids, me)  # ids ascending: its rows (one, normally) from here
+    while j < m and cand_ids[j] == me:
+        d2[j] = _INF
+        j += 1
     kk = min(params.k, m - 1)
     total = sum(d2)  # NaN exactly when some d2 is: all are >= 0 (at most inf)
     if total == total:

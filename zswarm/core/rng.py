@@ -17,6 +17,8 @@ generators (Salmon et al. 2011). A 53-bit mantissa gives U[0, 1).
 
 from __future__ import annotations
 
+import functools
+
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
@@ -62,18 +64,11 @@ def uniform(seed: int, purpose: int, entity: ArrayLike, counter: ArrayLike) -> N
     return out
 
 
-def uniform_one(seed: int, purpose: int, entity: int, counter: int) -> float:
-    """`uniform` for one (entity, counter) pair in plain Python ints: the same bits.
-
-    For a caller that needs one draw per call (an agent process stepping one
-    agent), where numpy's per-call overhead dominates. `& MASK64` after every
-    product and sum is the uint64 wrap-around of the array version, and
-    `entity * GOLDEN & MASK64` equals the wrapped product of the entity's
-    two's-complement uint64 with GOLDEN, so negative ids and counters agree too.
-    """
-    # _mix64 written out four times (a loop costs half as much again): two
-    # rounds give stream_key, one follows folding in the entity, one follows
-    # adding the counter, as in `uniform`.
+@functools.lru_cache(maxsize=4096)
+def _entity_state(seed: int, purpose: int, entity: int) -> int:
+    """The state of `uniform_one` before its counter: fixed for one agent's stream."""
+    # _mix64 written out three times (a loop costs half as much again): two
+    # rounds give stream_key, one follows folding in the entity, as in `uniform`.
     z = (seed * GOLDEN + purpose) & MASK64
     z = (z ^ (z >> 30)) * MUL1 & MASK64
     z = (z ^ (z >> 27)) * MUL2 & MASK64
@@ -85,7 +80,21 @@ def uniform_one(seed: int, purpose: int, entity: int, counter: int) -> float:
     z = (z ^ (z >> 30)) * MUL1 & MASK64
     z = (z ^ (z >> 27)) * MUL2 & MASK64
     z ^= z >> 31
-    z = (z + counter * GOLDEN) & MASK64
+    return z
+
+
+def uniform_one(seed: int, purpose: int, entity: int, counter: int) -> float:
+    """`uniform` for one (entity, counter) pair in plain Python ints: the same bits.
+
+    For a caller that needs one draw per call (an agent process stepping one
+    agent), where numpy's per-call overhead dominates. `& MASK64` after every
+    product and sum is the uint64 wrap-around of the array version, and
+    `entity * GOLDEN & MASK64` equals the wrapped product of the entity's
+    two's-complement uint64 with GOLDEN, so negative ids and counters agree too.
+    Everything before the counter is the same at every tick of an agent, so
+    it is computed once (`_entity_state`).
+    """
+    z = (_entity_state(seed, purpose, entity) + counter * GOLDEN) & MASK64
     z = (z ^ (z >> 30)) * MUL1 & MASK64
     z = (z ^ (z >> 27)) * MUL2 & MASK64
     z ^= z >> 31

@@ -141,9 +141,16 @@ class Keys:
         return i
 
     def obs_id(self, key: str) -> int:
+        cached = self._ids.get(key)
+        if cached is not None and cached[1] == "obs":
+            return cached[0]
         if not key.startswith(self._obs):
             raise WireError("key", f"{key!r} is not an obs key of swarm {self.swarm!r}")
-        return _parse_id(key[len(self._obs) :], key)
+        i = _parse_id(key[len(self._obs) :], key)
+        if len(self._ids) >= 65536:
+            self._ids.clear()
+        self._ids[key] = (i, "obs")
+        return i
 
     def stats_source(self, key: str) -> str:
         """'agent/<id>' for an agent's stats key, 'hub' for the hub's."""
