@@ -95,3 +95,20 @@ def test_a_stale_arm_costs_at_most_one_empty_return_and_never_a_sample(
     began = time.monotonic()
     assert other.recv(began + 5) is None
     assert time.monotonic() - began < 0.5
+
+
+def test_pokes_while_the_main_thread_works_never_push_a_sample_out(
+    session: zenoh.Session, waker: node.Waker
+) -> None:
+    # A burst of liveliness events (pokes) while the main thread is not
+    # waiting must not fill a small ring with wake-ups and evict what came.
+    ch = node.Channel(session, "t/obs/4", waker, 2)
+    threading.Timer(0.05, lambda: session.put("t/obs/4", b"first")).start()
+    assert ch.recv(time.monotonic() + 2) == ("t/obs/4", b"first")  # it waited: `ch` stays armed
+    session.put("t/obs/4", b"second")
+    time.sleep(0.05)
+    for _ in range(6):
+        waker.poke()
+    time.sleep(0.05)
+    got = [ch.recv(time.monotonic() + 0.3) for _ in range(3)]
+    assert ("t/obs/4", b"second") in got, got

@@ -324,7 +324,9 @@ class Waker:
     next `arm`; if a stale deadline passes first, or a poke comes, one
     wake-up sample lands in a channel nobody waits on, and its next read
     skips it (`poll`) or returns None ("woken": look at your events), which
-    costs one more turn of the loop and nothing else.
+    costs one more turn of the loop and nothing else. Either uses the arm
+    up: one arm, one wake-up sample at most, so a burst of pokes cannot fill
+    a ring channel with wake-ups and push real samples out of it.
     """
 
     def __init__(self) -> None:
@@ -357,7 +359,9 @@ class Waker:
         """
         with self._lock:
             self._poked = True
-            ch = self._armed
+            # One wake-up per arm at most: a stale arm must not fill a small
+            # ring with wake-ups and push real samples out of it.
+            ch, self._armed = self._armed, None
         if ch is not None:
             with contextlib.suppress(Exception):  # a session closing under it
                 ch.wake()
