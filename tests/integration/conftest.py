@@ -21,6 +21,7 @@ from pathlib import Path
 from typing import Any
 
 import pytest
+import zenoh
 
 ROOT = Path(__file__).resolve().parents[2]
 
@@ -41,6 +42,20 @@ def child_env() -> dict[str, str]:
     if env.get("ZENOH_RUNTIME") == "":
         env.pop("ZENOH_RUNTIME")  # an empty value makes zenoh.open panic
     return env
+
+
+def zenoh_conf(mode: str = "client", connect: Sequence[str] = ()) -> zenoh.Config:
+    """A test process's own session: scouting off, shared memory off; a
+    client of the given router, or a peer listening on nothing."""
+    conf = zenoh.Config()
+    conf.insert_json5("mode", json.dumps(mode))
+    conf.insert_json5("connect/endpoints", json.dumps(list(connect)))
+    if mode == "peer":
+        conf.insert_json5("listen/endpoints", "[]")
+    conf.insert_json5("scouting/multicast/enabled", "false")
+    conf.insert_json5("scouting/gossip/enabled", "false")
+    conf.insert_json5("transport/shared_memory/enabled", "false")
+    return conf
 
 
 def wait_for(pred: Callable[[], Any], timeout: float, what: str, poll: float = 0.02) -> Any:

@@ -26,7 +26,7 @@ from zswarm.net import wire
 from zswarm.params import Params
 from zswarm.sim import engine
 
-from .conftest import ROOT, Procs, free_port, param_args, read_jsonl, ticks, zswarm_cmd
+from .conftest import ROOT, Procs, free_port, param_args, read_jsonl, ticks, zenoh_conf, zswarm_cmd
 
 pytestmark = pytest.mark.integration
 
@@ -59,12 +59,7 @@ def start_router(procs: Procs, swarm: str, config: Path) -> str:
 
 
 def client_conf(endpoint: str, user: str | None, password: str | None) -> zenoh.Config:
-    conf = zenoh.Config()
-    conf.insert_json5("mode", '"client"')
-    conf.insert_json5("connect/endpoints", json.dumps([endpoint]))
-    conf.insert_json5("scouting/multicast/enabled", "false")
-    conf.insert_json5("scouting/gossip/enabled", "false")
-    conf.insert_json5("transport/shared_memory/enabled", "false")
+    conf = zenoh_conf("client", [endpoint])
     if user is not None:
         conf.insert_json5("transport/auth/usrpwd", json.dumps({"user": user, "password": password}))
     return conf

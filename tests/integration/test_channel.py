@@ -13,18 +13,14 @@ import zenoh
 
 from zswarm.net import node
 
+from .conftest import zenoh_conf
+
 pytestmark = pytest.mark.integration
 
 
 @pytest.fixture()
 def session() -> Iterator[zenoh.Session]:
-    conf = zenoh.Config()
-    conf.insert_json5("mode", '"peer"')
-    conf.insert_json5("listen/endpoints", "[]")
-    conf.insert_json5("connect/endpoints", "[]")
-    conf.insert_json5("scouting/multicast/enabled", "false")
-    conf.insert_json5("scouting/gossip/enabled", "false")
-    s = zenoh.open(conf)
+    s = zenoh.open(zenoh_conf("peer"))
     try:
         yield s
     finally:

@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import json
 import math
 from collections.abc import Callable, Iterator
 from typing import Any
@@ -17,7 +16,7 @@ from zswarm.net import wire
 from zswarm.params import Params
 from zswarm.sim import engine
 
-from .conftest import Router, Swarm, wait_for
+from .conftest import Router, Swarm, wait_for, zenoh_conf
 
 pytestmark = pytest.mark.integration
 
@@ -26,11 +25,7 @@ RUN = {"n_agents": 5, "k": 3, "arena": 8.0, "seed": 5, "steps": 400}
 
 @pytest.fixture
 def session(router: Router) -> Iterator[zenoh.Session]:
-    conf = zenoh.Config()
-    conf.insert_json5("mode", '"client"')
-    conf.insert_json5("connect/endpoints", json.dumps([router.endpoint]))
-    conf.insert_json5("scouting/multicast/enabled", "false")
-    s = zenoh.open(conf)
+    s = zenoh.open(zenoh_conf("client", [router.endpoint]))
     try:
         yield s
     finally:

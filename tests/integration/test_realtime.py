@@ -17,7 +17,7 @@ import zenoh
 from zswarm.net import wire
 from zswarm.params import Params
 
-from .conftest import Procs, Router, net_args, param_args, zswarm_cmd
+from .conftest import Procs, Router, net_args, param_args, zenoh_conf, zswarm_cmd
 
 pytestmark = pytest.mark.integration
 
@@ -36,15 +36,11 @@ def test_a_late_command_applies_at_the_next_tick_and_an_older_one_never(
     world = ["--rate", str(RATE), "--wait-agents", "1", "--start-timeout", "30", "--summary", str(summary)]
     procs.start("world", zswarm_cmd("world", *world, *net_args(swarm, router.endpoint), *param_args(RUN)))
     keys = wire.Keys(swarm)
-    conf = zenoh.Config()
-    conf.insert_json5("mode", '"client"')
-    conf.insert_json5("connect/endpoints", json.dumps([router.endpoint]))
-    conf.insert_json5("scouting/multicast/enabled", "false")
     events: queue.SimpleQueue[tuple[str, bytes]] = queue.SimpleQueue()
     obs: dict[int, wire.Obs] = {}
     tk: dict[int, wire.Tick] = {}
     sent: dict[int, list[wire.Cmd]] = {}  # by the tick at which it was sent (the Obs it answers)
-    session = zenoh.open(conf)
+    session = zenoh.open(zenoh_conf("client", [router.endpoint]))
     try:
         held: list[object] = [
             session.declare_subscriber(keys.obs(0), lambda s: events.put(("obs", s.payload.to_bytes()))),

@@ -128,17 +128,12 @@ class Keys:
 
     def agent_id(self, key: str, leaf: str) -> int:
         """The id in ``.../agent/<id>/<leaf>``; WireError('key') otherwise."""
-        # Every tick brings the same N keys again: parse each once.
         cached = self._ids.get(key)
         if cached is not None and cached[1] == leaf:
             return cached[0]
         if not key.startswith(self._agent) or not key.endswith("/" + leaf):
             raise WireError("key", f"{key!r} is not a {leaf} key of swarm {self.swarm!r}")
-        i = _parse_id(key[len(self._agent) : -len(leaf) - 1], key)
-        if len(self._ids) >= 65536:  # keys of foreign publishers cannot grow it without bound
-            self._ids.clear()
-        self._ids[key] = (i, leaf)
-        return i
+        return self._keep(key, leaf, _parse_id(key[len(self._agent) : -len(leaf) - 1], key))
 
     def obs_id(self, key: str) -> int:
         cached = self._ids.get(key)
@@ -146,10 +141,13 @@ class Keys:
             return cached[0]
         if not key.startswith(self._obs):
             raise WireError("key", f"{key!r} is not an obs key of swarm {self.swarm!r}")
-        i = _parse_id(key[len(self._obs) :], key)
-        if len(self._ids) >= 65536:
+        return self._keep(key, "obs", _parse_id(key[len(self._obs) :], key))
+
+    def _keep(self, key: str, leaf: str, i: int) -> int:
+        """Remember a parsed key: every tick brings the same N keys again."""
+        if len(self._ids) >= 65536:  # keys of foreign publishers cannot grow it without bound
             self._ids.clear()
-        self._ids[key] = (i, "obs")
+        self._ids[key] = (i, leaf)
         return i
 
     def stats_source(self, key: str) -> str:
@@ -268,6 +266,15 @@ def _unpack(raw: bytes, kind: int, n_fields: int, name: str) -> list[Any]:
     return msg
 
 
+def _unpack_fast(raw: bytes) -> Any:
+    """The fast paths' unpack: the message, or None for anything that is not
+    msgpack of a sane size (the checked decoder then says what is wrong)."""
+    try:
+        return msgpack.unpackb(raw) if len(raw) <= MAX_BYTES else None
+    except Exception:  # msgpack raises several unrelated types on garbage
+        return None
+
+
 def _check_id(got: int, key_id: int, n_agents: int, name: str) -> int:
     if got != key_id:
         raise WireError("id", f"{name} carries agent id {got} on the key of agent {key_id}")
@@ -326,10 +333,7 @@ def decode_obs(raw: bytes, key_id: int, arena: float, n_agents: int, n_targets: 
     # distinct check costs cache misses: a fast path for the common, valid
     # message in one condition, as decode_state; anything it does not accept
     # goes through the checked path, which names what is wrong.
-    try:
-        m = msgpack.unpackb(raw) if len(raw) <= MAX_BYTES else None
-    except Exception:
-        m = None
+    m = _unpack_fast(raw)
     if type(m) is list and len(m) == 11 and tuple(map(type, m)) == _OBS_TYPES:
         _, kind, t, i, x0, x1, seen, roster, joined, lockstep, wait = m
         if (
@@ -415,10 +419,7 @@ def decode_state(raw: bytes, key_id: int, arena: float, n_agents: int) -> State:
     # Every agent decodes N states a tick: a fast path for the common, valid
     # message; anything it does not accept goes through the checked path,
     # which names what is wrong (or accepts, say, an integer coordinate).
-    try:
-        m = msgpack.unpackb(raw) if len(raw) <= MAX_BYTES else None
-    except Exception:
-        m = None
+    m = _unpack_fast(raw)
     if type(m) is list and len(m) == 14 and tuple(map(type, m)) == _STATE_TYPES:
         _, kind, t, i, x0, x1, a_r, s, o0, o1, ot, f0, f1, ft = m
         if (
@@ -463,10 +464,7 @@ _CMD_TYPES = (int, int, int, int, float, float, bool)
 def decode_cmd(raw: bytes, key_id: int, n_agents: int) -> Cmd:
     # The world decodes N a tick, on the tick's critical path: a fast path for
     # the common, valid message, as decode_state.
-    try:
-        m = msgpack.unpackb(raw) if len(raw) <= MAX_BYTES else None
-    except Exception:
-        m = None
+    m = _unpack_fast(raw)
     if type(m) is list and len(m) == 7 and tuple(map(type, m)) == _CMD_TYPES:
         _, kind, t, i, v0, v1, s = m
         if (
