@@ -24,6 +24,7 @@ import bisect
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass
+from operator import mul as _mul
 
 import numpy as np
 
@@ -35,9 +36,14 @@ from zswarm.params import Params
 _INF = math.inf
 
 
-@dataclass(frozen=True, slots=True)
+@dataclass(slots=True)
 class Row:
-    """One agent's memory (one row of `Agents`) as Python scalars."""
+    """One agent's memory (one row of `Agents`) as Python scalars.
+
+    Never changed once built (the functions here return new rows), but not
+    frozen: an agent process builds three a tick, and a frozen dataclass's
+    `__init__` (one `object.__setattr__` per field) costs five times more.
+    """
 
     id: int
     x: tuple[float, float]
@@ -100,6 +106,22 @@ def _power(base: float, d: int) -> float:
         b = b * b
         e >>= 1
     return out
+
+
+def _powers(bases: list[float], d: int) -> list[float]:
+    """`_power` of every base, by the same sequence of products, each step
+    over the whole list at C level (a call per neighbour cost more than the
+    products). The first product, 1.0 * b, is b itself, so it is skipped."""
+    out: list[float] | None = None
+    b = bases
+    e = d
+    while e > 0:
+        if e & 1:
+            out = b if out is None else list(map(_mul, out, b))
+        e >>= 1
+        if e:
+            b = list(map(_mul, b, b))
+    return [1.0] * len(bases) if out is None else out
 
 
 def sight_one(row: Row, seen: Sequence[tuple[float, float]], t: int, params: Params) -> Row:
@@ -177,20 +199,21 @@ def decide_one(
     # kk = -1 only when m = 0, and then both slices are empty.
     nbr = order[:kk]
 
-    # 5. agents.attraction: the first maximum of the valid stamps, nearest first.
+    # 5. agents.attraction: the first maximum of the valid stamps, nearest
+    # first (a stamp is valid while t <= stamp + M: `_valid`, written out).
     own_p, own_t = shared_memory_one(row, t, params)
     if nbr:
         best_j = nbr[0]
-        best_t = share_t[best_j] if _valid(share_t[best_j], t, memory) else NONE
+        best_t = share_t[best_j] if t <= share_t[best_j] + memory else NONE
         for j in nbr[1:]:
-            tj = share_t[j] if _valid(share_t[j], t, memory) else NONE
-            if tj > best_t:
+            tj = share_t[j]
+            if tj > best_t and t <= tj + memory:  # an invalid stamp counts as NONE, never above
                 best_j, best_t = j, tj
         best_p = (float(cand_rows[4 * best_j + 2]), float(cand_rows[4 * best_j + 3]))
     else:
         best_t = NONE
         best_p = (0.0, 0.0)
-    if not _valid(own_t, t, memory):
+    if not t <= own_t + memory:
         own_t = NONE
     adopt = best_t > own_t
     p = best_p if adopt else own_p
@@ -201,12 +224,13 @@ def decide_one(
     # 6. agents.attraction_velocity; `+ 0.0` as np.where's 0.0 pull (it turns -0.0 into 0.0).
     cr = params.c * rng.uniform_one(params.seed, rng.AGENT_R, me, t)
     v0, v1 = row.v
+    omega = params.omega
     if tracking:
-        vx = params.omega * v0 + cr * (p[0] - x0)
-        vy = params.omega * v1 + cr * (p[1] - x1)
+        vx = omega * v0 + cr * (p[0] - x0)
+        vy = omega * v1 + cr * (p[1] - x1)
     else:
-        vx = params.omega * v0 + 0.0
-        vy = params.omega * v1 + 0.0
+        vx = omega * v0 + 0.0
+        vy = omega * v1 + 0.0
 
     # 7. agents.next_repulsion_strength and agents.repulsion_velocity (sum in
     # ascending id order, i.e. ascending candidate index).
@@ -219,13 +243,19 @@ def decide_one(
         up = a_r + params.delta_explore
         a_r = up if up < params.a_r_max else params.a_r_max
     d = params.d
-    sx = 0.0
-    sy = 0.0
+    dxs = []
+    dys = []
+    bases = []
     for j in sorted(nbr):
         dx = x0 - xs[j]
         dy = x1 - ys[j]
         r = math.sqrt(dx * dx + dy * dy)
-        w = _power(1.0 / (R_FLOOR if r < R_FLOOR else r), d + 1)  # np.maximum keeps a NaN
+        dxs.append(dx)
+        dys.append(dy)
+        bases.append(1.0 / (R_FLOOR if r < R_FLOOR else r))  # np.maximum keeps a NaN
+    sx = 0.0
+    sy = 0.0
+    for w, dx, dy in zip(_powers(bases, d + 1), dxs, dys, strict=True):
         sx = sx + w * dx
         sy = sy + w * dy
     strength = _power(a_r * math.sqrt(math.pi / params.k), d)

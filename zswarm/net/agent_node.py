@@ -22,17 +22,25 @@ Gathering, per tick t:
   most STALE_TICKS old): each acts on the newest it has. Waiting for the tick's states would put a
   second round trip (agent -> hub -> agent) on every command's path, and on
   a loaded machine that round trip's latency tail is what made ticks late
-  (README "Clocks and membership"). Between Obs the agent does not wake for
-  states or bundles: they wait in their channel and are taken, newest
-  first kept, when the next Obs comes.
+  (README "Clocks and membership"). States and bundles that come between
+  Obs are only kept, newest first, for the next one.
 If Obs(t+1) arrives before the decision for t, the decision for t is skipped
 (the world has moved on) and the agent acts on t+1.
+
+Every message is handled as it arrives, on the Zenoh thread that received
+it (`AgentDriver`); the main thread keeps the clock.
 """
 
 from __future__ import annotations
 
 import argparse
+import math
+import threading
 import time
+from collections.abc import Callable
+from typing import Any
+
+import zenoh
 
 from zswarm.net import node, wire
 from zswarm.net.logic import FUTURE_TICKS, STALE_TICKS, AgentLogic, CandidateRows, StateStore
@@ -152,6 +160,165 @@ class AgentNode:
         return None
 
 
+class AgentDriver:
+    """The agent's handlers, run where Zenoh delivers each sample.
+
+    Why on Zenoh's thread: an agent is woken twice a tick (Obs, then the
+    bundle or the last state) and answers each time with one put. Read from a
+    channel on the main thread, every message cost three thread wake-ups in
+    this process (Zenoh's thread receives and wakes the main thread, which
+    decodes, decides and puts, which wakes Zenoh's thread to send), each
+    starting on caches the other 50 processes have emptied. A direct callback
+    (`node.direct`) does all of it on the thread that received the sample,
+    and the put leaves from there: one wake-up per message. Measured in
+    README "How a process reads its messages".
+
+    Everything that touches the agent's memory holds `lock`: the callbacks
+    (one Zenoh thread, unless a user's ZENOH_RUNTIME gives it more) and the
+    main thread, which keeps the clock: the lockstep deadline, counter
+    reports, the parent watch, and the switch between the hub and direct
+    reading (declaring a subscriber there, never inside a callback or under
+    the lock). Zenoh only logs what a callback raises, so a callback hands
+    any exception to the main thread, which raises it.
+    """
+
+    def __init__(self, session: zenoh.Session, me: AgentNode, args: argparse.Namespace, name: str) -> None:
+        self.session, self.me, self.name = session, me, name
+        keys, i = me.keys, me.id
+        self.lock = threading.Lock()
+        self.clock = threading.Condition(self.lock)  # the main thread waits on it
+        self.waits_until = math.inf  # the main thread's wake-up time while it waits
+        self.failure: BaseException | None = None
+        self.switch = False  # the hub came or went: follow_hub() on the main thread
+        # Publishers first: a callback may publish as soon as it is declared.
+        self.pub_state = session.declare_publisher(keys.state(i), **node.RELIABLE)
+        self.pub_cmd = session.declare_publisher(keys.cmd(i), **node.RELIABLE)
+        self.stats = node.CounterReport(
+            name, f"agent/{i}", session.declare_publisher(keys.stats(i), **node.STATS), me.drops,
+            args.stats_period,
+        )  # fmt: skip
+        self.obs_key = keys.obs(i)  # the only key its Obs can carry
+        liveliness = session.liveliness()
+        self.held: list[Any] = [  # undeclared when collected: keep them
+            liveliness.declare_subscriber(keys.all_agent_alive, self.direct(self.on_alive), history=True),
+            session.declare_subscriber(self.obs_key, self.direct(self.on_obs)),
+        ]
+        if me.use_hub:
+            self.held += [
+                liveliness.declare_subscriber(keys.hub_alive, self.direct(self.on_hub), history=True),
+                session.declare_subscriber(keys.hub_states, self.direct(self.on_bundle)),
+            ]
+        self.states_sub: Any = None
+        self.follow_hub()
+        # Declared last: whoever sees the token can rely on the subscriptions.
+        self.held.append(liveliness.declare_token(keys.agent_alive(i)))
+
+    def direct(self, handler: Callable[[zenoh.Sample], None]) -> zenoh.handlers.Callback[zenoh.Sample]:
+        return node.direct(handler, self.fail)
+
+    # ------------------------------------------------ on Zenoh's thread
+    def on_obs(self, sample: zenoh.Sample) -> None:
+        raw = sample.payload.to_bytes()
+        with self.lock:
+            state = self.me.handle(("obs", self.obs_key, raw))
+            if state is not None:
+                self.pub_state.put(state.encode())
+            self.act()
+
+    def on_bundle(self, sample: zenoh.Sample) -> None:
+        raw = sample.payload.to_bytes()
+        with self.lock:
+            self.me.handle(("bundle", "", raw))
+            self.act()
+
+    def on_state(self, sample: zenoh.Sample) -> None:
+        raw = sample.payload.to_bytes()
+        with self.lock:
+            self.me.handle(("state", str(sample.key_expr), raw))
+            self.act()
+
+    def on_alive(self, sample: zenoh.Sample) -> None:
+        with self.lock:
+            self.me.handle(("alive", str(sample.key_expr), _presence(sample)))
+            self.act()  # a departure may complete the barrier
+
+    def on_hub(self, sample: zenoh.Sample) -> None:
+        with self.lock:
+            self.me.handle(("hub", str(sample.key_expr), _presence(sample)))
+            self.switch = True
+            self.clock.notify()
+
+    def act(self) -> None:
+        """Under the lock: decide when the pending tick can be decided.
+
+        Real time decides at once, on what is already here; lockstep once
+        every state of the tick (or its bundle) is in. Otherwise the main
+        thread is told of a deadline earlier than the one it sleeps towards.
+        """
+        me = self.me
+        obs = me.pending
+        if obs is None:
+            return
+        if not obs.lockstep or me.ready():
+            self.pub_cmd.put(me.decide().encode())
+        elif me.deadline < self.waits_until:
+            self.clock.notify()
+
+    def fail(self, exc: BaseException) -> None:
+        with self.lock:
+            if self.failure is None:
+                self.failure = exc
+            self.clock.notify()
+
+    # ------------------------------------------------ on the main thread
+    def follow_hub(self) -> None:
+        """Read the states directly exactly while no hub is there to read."""
+        with self.lock:
+            self.switch = False
+            direct = self.me.reads_directly()
+        if direct and self.states_sub is None:
+            # Remote states only: its own would come back inside its own put,
+            # under the lock (the local copy is authoritative anyway).
+            self.states_sub = self.session.declare_subscriber(
+                self.me.keys.all_states, self.direct(self.on_state), allowed_origin=zenoh.Locality.REMOTE
+            )
+            if self.me.use_hub:
+                node.log(self.name, "no hub alive: reading the other agents' states directly")
+        elif not direct and self.states_sub is not None:
+            self.states_sub.undeclare()
+            self.states_sub = None
+            node.log(self.name, "reading the hub's bundles")
+
+    def serve(self, watch: node.ParentWatch) -> None:
+        """Keep the clock until a signal, the parent's death or a callback's failure."""
+        me = self.me
+        while True:
+            if self.switch:
+                self.follow_hub()
+            with self.lock:
+                if self.failure is not None:
+                    raise self.failure
+                watch.check()
+                now = time.monotonic()
+                obs = me.pending
+                if obs is not None and obs.lockstep and now >= me.deadline:
+                    self.pub_cmd.put(me.decide().encode())
+                self.stats.report_if_due(now, me.logic.t)
+                until = min(self.stats.due, now + 0.25)
+                if me.pending is not None and me.pending.lockstep:
+                    until = min(until, me.deadline)
+                if self.switch or self.failure is not None:
+                    continue
+                self.waits_until = until
+                self.clock.wait(max(until - now, 0.0))
+                self.waits_until = math.inf
+
+
+def _presence(sample: zenoh.Sample) -> bytes | None:
+    """A liveliness sample as `AgentNode.handle` takes it: b"" appears, None leaves."""
+    return None if sample.kind == zenoh.SampleKind.DELETE else b""
+
+
 def run(args: argparse.Namespace) -> int:
     params = params_from_args(args)
     if not 0 <= args.id < params.n_agents:
@@ -163,73 +330,13 @@ def run(args: argparse.Namespace) -> int:
     watch = node.ParentWatch(args.exit_with_parent)
     name = f"agent {args.id}"
     session = node.open_session(args, name)
-    waker = node.Waker()
     try:
-        events = node.Inbox(waker)
-        held: list[object] = [events.follow(session, keys.all_agent_alive, "alive")]  # keep them
-        obs_in = node.Channel(session, keys.obs(args.id), waker, 4)
-        bundles_in = node.Channel(session, keys.hub_states, waker, 4) if args.hub else None
-        if args.hub:
-            held.append(events.follow(session, keys.hub_alive, "hub"))
-        states_in: node.Channel | None = None
-
-        def follow_hub() -> None:
-            """Read the states directly exactly while no hub is there to read."""
-            nonlocal states_in
-            if me.reads_directly() and states_in is None:
-                # Its own state loops back too; the StateStore skips it (the
-                # local copy is authoritative).
-                states_in = node.Channel(session, keys.all_states, waker, 4 * params.n_agents + 16)
-                if args.hub:
-                    node.log(name, "no hub alive: reading the other agents' states directly")
-            elif not me.reads_directly() and states_in is not None:
-                states_in.close()
-                states_in = None
-                node.log(name, "reading the hub's bundles")
-
-        follow_hub()
-        pub_state = session.declare_publisher(keys.state(args.id), **node.RELIABLE)
-        pub_cmd = session.declare_publisher(keys.cmd(args.id), **node.RELIABLE)
-        stats = node.CounterReport(
-            name, f"agent/{args.id}", session.declare_publisher(keys.stats(args.id), **node.STATS), me.drops,
-            args.stats_period,
-        )  # fmt: skip
-        # Declared last: whoever sees the token can rely on the subscriptions.
-        held.append(session.liveliness().declare_token(keys.agent_alive(args.id)))
+        driver = AgentDriver(session, me, args, name)
         node.log(name, f"up on swarm {args.swarm!r}, prefix {keys.agent_prefix(args.id)}")
-        while True:
-            watch.check()
-            for item in events.drain():
-                me.handle(item)
-            follow_hub()
-            now = time.monotonic()
-            stats.report_if_due(now, me.logic.t)
-            # A newer Obs replaces a pending one (the world has moved on).
-            got = obs_in.poll() if me.pending is not None else obs_in.recv(min(stats.due, now + 0.25))
-            if got is not None:
-                state = me.handle(("obs", *got))
-                if state is not None:
-                    pub_state.put(state.encode())
-            if me.pending is None:
-                continue
-            source = bundles_in if states_in is None else states_in
-            assert source is not None
-            tag = "bundle" if source is bundles_in else "state"
-            if not me.pending.lockstep:
-                # Real time: decide now, on what is already here.
-                while (got := source.poll()) is not None:
-                    me.handle((tag, *got))
-                pub_cmd.put(me.decide().encode())
-                continue
-            if me.ready() or time.monotonic() >= me.deadline:
-                pub_cmd.put(me.decide().encode())
-                continue
-            got = source.recv(min(me.deadline, stats.due))
-            if got is not None:
-                me.handle((tag, *got))
+        driver.serve(watch)
     except KeyboardInterrupt:
         return 130
     finally:
-        waker.stop()
         session.close()
         node.log(name, f"stopped after {me.cmds} command(s)")
+    return 0

@@ -7,15 +7,17 @@ messages (`wire`) or of the strategy (`logic`).
 
 Lifecycle rules learnt the hard way (see ZENOH-NOTES.md): a process must
 close its session in `finally`, SIGTERM must become SystemExit so that the
-`finally` runs, and Zenoh callbacks must be tiny. Per-tick messages are read
-by the main thread from `Channel`s (cheapest per message); occasional events
-(liveliness, counters) come through callbacks into an `Inbox`.
+`finally` runs, and Zenoh callbacks must be tiny. The world, hub and monitor
+read per-tick messages on their main thread from `Channel`s, and occasional
+events (liveliness, counters) come through callbacks into an `Inbox`; an
+agent handles everything where it arrives, in `direct` callbacks.
 """
 
 from __future__ import annotations
 
 import argparse
 import contextlib
+import ctypes
 import json
 import math
 import os
@@ -489,3 +491,40 @@ def log(name: str, text: str) -> None:
     """One line on stderr (per-process logs under `zswarm up`)."""
     stamp = time.strftime("%H:%M:%S")
     print(f"{stamp} {name}: {text}", file=sys.stderr, flush=True)
+
+
+def direct(
+    callback: Callable[[zenoh.Sample], None], on_error: Callable[[BaseException], None]
+) -> zenoh.handlers.Callback[zenoh.Sample]:
+    """A handler that runs `callback` on the Zenoh thread that received the
+    sample. A plain callable runs on a Python thread of its own instead, one
+    more wake-up per sample (zenoh-python's `indirect`, marked unstable).
+
+    Zenoh only logs what a callback raises, so anything raised goes to
+    `on_error` (which must not raise). The thread's Python state is kept from
+    its first sample on: a Zenoh thread has none, and zenoh-python makes and
+    destroys one around every call, a page fault and about 10 µs a sample
+    (measured: 20 000 samples, 20 002 minor faults and 0.30 s of CPU, against
+    2 and 0.07 s kept).
+    """
+
+    def on_sample(sample: zenoh.Sample) -> None:
+        if threading.get_ident() not in _KEPT_STATES:
+            _keep_thread_state()
+        try:
+            callback(sample)
+        except BaseException as exc:
+            on_error(exc)
+
+    return zenoh.handlers.Callback(on_sample, indirect=False)
+
+
+_KEPT_STATES: set[int] = set()
+
+
+def _keep_thread_state() -> None:
+    """Hold one more reference to this thread's Python state, never dropped,
+    so that leaving a callback does not destroy it (the C API's own way:
+    PyGILState_Ensure nests, and the state lives while the count is > 0)."""
+    ctypes.pythonapi.PyGILState_Ensure()
+    _KEPT_STATES.add(threading.get_ident())

@@ -296,8 +296,13 @@ def _pack(fields: list[Any]) -> bytes:
 
 # ------------------------------------------------------------------ messages
 
+# HOT_MESSAGES: Obs, State, Cmd and Bundle are built at every agent tick, so
+# they are plain slotted dataclasses, not frozen ones: a frozen dataclass's
+# `__init__` sets each field through `object.__setattr__`, five times the
+# cost. Nothing changes a message once built; treat them as immutable.
 
-@dataclass(frozen=True, slots=True)
+
+@dataclass(slots=True)  # HOT_MESSAGES
 class Obs:
     """What the world tells agent `id` at tick t: its pose and what it sees.
 
@@ -379,7 +384,7 @@ def _decode_obs_checked(raw: bytes, key_id: int, arena: float, n_agents: int, n_
     return Obs(t, i, x, tuple(targets), roster, _bool(m[8], "joined"), _bool(m[9], "lockstep"), wait)
 
 
-@dataclass(frozen=True, slots=True)
+@dataclass(slots=True)  # HOT_MESSAGES
 class State:
     """What agent `id` tells every agent at tick t (after its own sighting).
 
@@ -445,7 +450,7 @@ def _decode_state_checked(raw: bytes, key_id: int, arena: float, n_agents: int) 
     return State(t, i, x, a_r, _bool(m[7], "tracking"), own, offer)
 
 
-@dataclass(frozen=True, slots=True)
+@dataclass(slots=True)  # HOT_MESSAGES
 class Cmd:
     """Agent `id`'s velocity command for tick t, and the S it reported in State(t)."""
 
@@ -624,7 +629,7 @@ def _bundle_struct(n: int) -> tuple[struct.Struct, struct.Struct]:
     return got
 
 
-@dataclass(frozen=True, slots=True)
+@dataclass(slots=True)  # HOT_MESSAGES
 class Bundle:
     """The hub's republication, at tick t, of the states it gathered.
 
