@@ -34,10 +34,7 @@ it (`AgentDriver`); the main thread keeps the clock.
 from __future__ import annotations
 
 import argparse
-import math
-import threading
 import time
-from collections.abc import Callable
 from typing import Any
 
 import zenoh
@@ -160,35 +157,15 @@ class AgentNode:
         return None
 
 
-class AgentDriver:
-    """The agent's handlers, run where Zenoh delivers each sample.
-
-    Why on Zenoh's thread: an agent is woken twice a tick (Obs, then the
-    bundle or the last state) and answers each time with one put. Read from a
-    channel on the main thread, every message cost three thread wake-ups in
-    this process (Zenoh's thread receives and wakes the main thread, which
-    decodes, decides and puts, which wakes Zenoh's thread to send), each
-    starting on caches the other 50 processes have emptied. A direct callback
-    (`node.direct`) does all of it on the thread that received the sample,
-    and the put leaves from there: one wake-up per message. Measured in
-    README "How a process reads its messages".
-
-    Everything that touches the agent's memory holds `lock`: the callbacks
-    (one Zenoh thread, unless a user's ZENOH_RUNTIME gives it more) and the
-    main thread, which keeps the clock: the lockstep deadline, counter
-    reports, the parent watch, and the switch between the hub and direct
-    reading (declaring a subscriber there, never inside a callback or under
-    the lock). Zenoh only logs what a callback raises, so a callback hands
-    any exception to the main thread, which raises it.
-    """
+class AgentDriver(node.Reactor):
+    """The agent's handlers, run on the Zenoh thread that received each
+    message (`node.Reactor` says why); the main thread keeps the lockstep
+    deadline and switches between the hub and direct reading."""
 
     def __init__(self, session: zenoh.Session, me: AgentNode, args: argparse.Namespace, name: str) -> None:
+        super().__init__()
         self.session, self.me, self.name = session, me, name
         keys, i = me.keys, me.id
-        self.lock = threading.Lock()
-        self.clock = threading.Condition(self.lock)  # the main thread waits on it
-        self.waits_until = math.inf  # the main thread's wake-up time while it waits
-        self.failure: BaseException | None = None
         self.switch = False  # the hub came or went: follow_hub() on the main thread
         # Publishers first: a callback may publish as soon as it is declared.
         self.pub_state = session.declare_publisher(keys.state(i), **node.RELIABLE)
@@ -213,9 +190,6 @@ class AgentDriver:
         # Declared last: whoever sees the token can rely on the subscriptions.
         self.held.append(liveliness.declare_token(keys.agent_alive(i)))
 
-    def direct(self, handler: Callable[[zenoh.Sample], None]) -> zenoh.handlers.Callback[zenoh.Sample]:
-        return node.direct(handler, self.fail)
-
     # ------------------------------------------------ on Zenoh's thread
     def on_obs(self, sample: zenoh.Sample) -> None:
         raw = sample.payload.to_bytes()
@@ -239,12 +213,12 @@ class AgentDriver:
 
     def on_alive(self, sample: zenoh.Sample) -> None:
         with self.lock:
-            self.me.handle(("alive", str(sample.key_expr), _presence(sample)))
+            self.me.handle(("alive", str(sample.key_expr), node.presence(sample)))
             self.act()  # a departure may complete the barrier
 
     def on_hub(self, sample: zenoh.Sample) -> None:
         with self.lock:
-            self.me.handle(("hub", str(sample.key_expr), _presence(sample)))
+            self.me.handle(("hub", str(sample.key_expr), node.presence(sample)))
             self.switch = True
             self.clock.notify()
 
@@ -261,14 +235,8 @@ class AgentDriver:
             return
         if not obs.lockstep or me.ready():
             self.pub_cmd.put(me.decide().encode())
-        elif me.deadline < self.waits_until:
-            self.clock.notify()
-
-    def fail(self, exc: BaseException) -> None:
-        with self.lock:
-            if self.failure is None:
-                self.failure = exc
-            self.clock.notify()
+        else:
+            self.wake_by(me.deadline)
 
     # ------------------------------------------------ on the main thread
     def follow_hub(self) -> None:
@@ -296,8 +264,6 @@ class AgentDriver:
             if self.switch:
                 self.follow_hub()
             with self.lock:
-                if self.failure is not None:
-                    raise self.failure
                 watch.check()
                 now = time.monotonic()
                 obs = me.pending
@@ -307,16 +273,8 @@ class AgentDriver:
                 until = min(self.stats.due, now + 0.25)
                 if me.pending is not None and me.pending.lockstep:
                     until = min(until, me.deadline)
-                if self.switch or self.failure is not None:
-                    continue
-                self.waits_until = until
-                self.clock.wait(max(until - now, 0.0))
-                self.waits_until = math.inf
-
-
-def _presence(sample: zenoh.Sample) -> bytes | None:
-    """A liveliness sample as `AgentNode.handle` takes it: b"" appears, None leaves."""
-    return None if sample.kind == zenoh.SampleKind.DELETE else b""
+                if not self.switch:
+                    self.sleep(now, until)
 
 
 def run(args: argparse.Namespace) -> int:

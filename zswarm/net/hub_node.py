@@ -31,6 +31,9 @@ from __future__ import annotations
 
 import argparse
 import time
+from typing import Any
+
+import zenoh
 
 from zswarm.net import node, wire
 from zswarm.net.logic import StateStore
@@ -92,6 +95,75 @@ class HubNode:
         return wire.Bundle.of(roster.t, self.store.gathered(roster.ids, roster.lockstep))
 
 
+class HubDriver(node.Reactor):
+    """The hub's handlers, run on the Zenoh thread that received each message
+    (`node.Reactor` says why): the bundle leaves as the last state comes in.
+    The main thread keeps the deadline of the tick being gathered."""
+
+    def __init__(self, session: zenoh.Session, hub: HubNode, args: argparse.Namespace) -> None:
+        super().__init__()
+        self.hub = hub
+        keys = hub.keys
+        # Publishers first: a callback may publish as soon as it is declared.
+        self.pub_bundle = session.declare_publisher(keys.hub_states, **node.RELIABLE)
+        pub_stats = session.declare_publisher(keys.hub_stats, **node.STATS)
+        self.stats = node.CounterReport("hub", "hub", pub_stats, hub.drops, args.stats_period)
+        self.roster_key = keys.roster  # the only key a Roster can carry
+        liveliness = session.liveliness()
+        self.held: list[Any] = [  # undeclared when collected: keep them
+            liveliness.declare_subscriber(keys.all_agent_alive, self.direct(self.on_alive), history=True),
+            session.declare_subscriber(keys.all_states, self.direct(self.on_state)),
+            session.declare_subscriber(keys.roster, self.direct(self.on_roster)),
+        ]
+        self.held.append(liveliness.declare_token(keys.hub_alive))
+
+    # ------------------------------------------------ on Zenoh's thread
+    def on_state(self, sample: zenoh.Sample) -> None:
+        # A state may come before its tick's Roster: the StateStore keeps a
+        # few ticks ahead, and the Roster's tick then finds it there.
+        raw = sample.payload.to_bytes()
+        with self.lock:
+            self.hub.handle(("state", str(sample.key_expr), raw))
+            self.act()
+
+    def on_roster(self, sample: zenoh.Sample) -> None:
+        raw = sample.payload.to_bytes()
+        with self.lock:
+            self.hub.handle(("roster", self.roster_key, raw))
+            self.act()
+
+    def on_alive(self, sample: zenoh.Sample) -> None:
+        with self.lock:
+            self.hub.handle(("alive", str(sample.key_expr), node.presence(sample)))
+            self.act()  # a departure may complete the tick
+
+    def act(self) -> None:
+        """Under the lock: the bundle as soon as every awaited state is in."""
+        hub = self.hub
+        if hub.roster is None:
+            return
+        if hub.missing() == 0:
+            self.pub_bundle.put(hub.bundle().encode())
+        else:
+            self.wake_by(hub.deadline)
+
+    # ------------------------------------------------ on the main thread
+    def serve(self, watch: node.ParentWatch) -> None:
+        """Keep the deadline until a signal, the parent's death or a callback's failure."""
+        hub = self.hub
+        while True:
+            with self.lock:
+                watch.check()
+                now = time.monotonic()
+                if hub.roster is not None and now >= hub.deadline:
+                    self.pub_bundle.put(hub.bundle().encode())
+                self.stats.report_if_due(now, hub.store.t)
+                until = min(self.stats.due, now + 0.25)
+                if hub.roster is not None:
+                    until = min(until, hub.deadline)
+                self.sleep(now, until)
+
+
 def run(args: argparse.Namespace) -> int:
     params = params_from_args(args)
     node.check_stats_period(args)
@@ -100,39 +172,14 @@ def run(args: argparse.Namespace) -> int:
     hub = HubNode(params, keys)
     watch = node.ParentWatch(args.exit_with_parent)
     session = node.open_session(args, "hub")
-    waker = node.Waker()
     try:
-        events = node.Inbox(waker)
-        held: list[object] = [events.follow(session, keys.all_agent_alive, "alive")]  # keep them
-        states_in = node.Channel(session, keys.all_states, waker, 4 * params.n_agents + 16)
-        rosters_in = node.Channel(session, keys.roster, waker, 4)
-        pub_bundle = session.declare_publisher(keys.hub_states, **node.RELIABLE)
-        pub_stats = session.declare_publisher(keys.hub_stats, **node.STATS)
-        stats = node.CounterReport("hub", "hub", pub_stats, hub.drops, args.stats_period)
-        held.append(session.liveliness().declare_token(keys.hub_alive))
+        driver = HubDriver(session, hub, args)
         print(f"ready hub of swarm {args.swarm}", flush=True)
         node.log("hub", f"up on swarm {args.swarm!r}")
-        while True:
-            watch.check()
-            for item in events.drain():
-                hub.handle(item)
-            now = time.monotonic()
-            stats.report_if_due(now, hub.store.t)
-            if hub.roster is None:
-                # States that come before their tick's Roster wait in their channel.
-                got = rosters_in.recv(min(stats.due, now + 0.25))
-                if got is not None:
-                    hub.handle(("roster", *got))
-                continue
-            if hub.missing() == 0 or now >= hub.deadline:
-                pub_bundle.put(hub.bundle().encode())
-                continue
-            got = states_in.recv(min(hub.deadline, stats.due))
-            if got is not None:
-                hub.handle(("state", *got))
+        driver.serve(watch)
     except KeyboardInterrupt:
         return 130
     finally:
-        waker.stop()
         session.close()
         node.log("hub", f"stopped after {hub.bundles} bundle(s)")
+    return 0

@@ -274,10 +274,9 @@ class Inbox:
 
     def liveliness(self, tag: str) -> Callable[[zenoh.Sample], None]:
         put, poke = self.q.put, self._poke
-        delete = zenoh.SampleKind.DELETE
 
         def on_token(sample: zenoh.Sample) -> None:
-            put((tag, str(sample.key_expr), None if sample.kind == delete else b""))
+            put((tag, str(sample.key_expr), presence(sample)))
             poke()
 
         return on_token
@@ -528,3 +527,58 @@ def _keep_thread_state() -> None:
     PyGILState_Ensure nests, and the state lives while the count is > 0)."""
     ctypes.pythonapi.PyGILState_Ensure()
     _KEPT_STATES.add(threading.get_ident())
+
+
+def presence(sample: zenoh.Sample) -> bytes | None:
+    """A liveliness sample as an `Item` carries it: b"" appears, None leaves."""
+    return None if sample.kind == zenoh.SampleKind.DELETE else b""
+
+
+class Reactor:
+    """A process that handles its messages where Zenoh delivers them
+    (`direct` callbacks) while its main thread keeps the clock.
+
+    Why: an agent is woken twice a tick and answers each time with one put.
+    Read from a `Channel` on the main thread, every message cost three thread
+    wake-ups (Zenoh's thread receives and wakes the main thread, which
+    decodes, decides and puts, which wakes Zenoh's thread to send), each on
+    caches the other processes have emptied. In a direct callback all of it
+    runs on the thread that received the sample, and the put leaves from
+    there: one wake-up per message (README "How a process reads its messages").
+
+    Everything the handlers touch is guarded by `lock`: the callbacks (one
+    Zenoh thread, unless a user's ZENOH_RUNTIME gives it more) and the main
+    thread (deadlines, counter reports, the parent watch; it also declares
+    and undeclares subscribers, which it never does under the lock or inside
+    a callback). A callback's exception goes to `fail`, and the main thread
+    raises it.
+    """
+
+    def __init__(self) -> None:
+        self.lock = threading.Lock()
+        self.clock = threading.Condition(self.lock)  # the main thread sleeps on it
+        self.waits_until = math.inf  # while it sleeps: when it wakes at the latest
+        self.failure: BaseException | None = None
+
+    def direct(self, handler: Callable[[zenoh.Sample], None]) -> zenoh.handlers.Callback[zenoh.Sample]:
+        return direct(handler, self.fail)
+
+    def fail(self, exc: BaseException) -> None:
+        with self.lock:
+            if self.failure is None:
+                self.failure = exc
+            self.clock.notify()
+
+    def wake_by(self, deadline: float) -> None:
+        """Under the lock: have the main thread up by `deadline`."""
+        if deadline < self.waits_until:
+            self.clock.notify()
+
+    def sleep(self, now: float, until: float) -> None:
+        """Main thread, under the lock: raise a callback's failure, or sleep
+        until `until`, a `wake_by` that needs it earlier, or a failure."""
+        if self.failure is not None:
+            raise self.failure
+        self.waits_until = until
+        self.clock.wait(max(until - now, 0.0))
+        self.waits_until = math.inf

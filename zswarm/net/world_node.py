@@ -38,6 +38,7 @@ import argparse
 import json
 import os
 import time
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
@@ -198,31 +199,35 @@ class WorldNode:
             self.handle(item)
 
     def close_tick(self, cmds: dict[int, wire.Cmd], late: list[int], began: float, lockstep: bool,
-                   final: bool) -> None:  # fmt: skip
+                   final: bool) -> Callable[[], None]:  # fmt: skip
+        """Step 9 with these commands; returns what publishes the tick's facts.
+
+        The facts are taken now and encoded when the caller publishes them: in
+        lockstep after the next tick's Obs are out, so that building the
+        monitor's record (a third of the world's CPU per tick) overlaps the
+        agents' work instead of keeping them waiting.
+        """
         roster = self.logic.roster
         facts, s = self.logic.advance(cmds)
         if late:
             self.late_ticks += 1
         x = self.logic.x[list(roster)].reshape(-1).tolist() if roster else []
+        y = self.logic.targets.y.reshape(-1).tolist()
+        covered = facts.covered.tolist()
         tally = self.logic.tally
-        tick = wire.Tick(
-            t=self.logic.t - 1,
-            ids=roster,
-            x=tuple(x),
-            s=tuple(s),
-            y=tuple(self.logic.targets.y.reshape(-1).tolist()),
-            covered=tuple(bool(c) for c in facts.covered),
-            engaged=facts.engaged,
-            covered_sum=tally.covered,
-            engaged_sum=tally.engaged,
-            steps=tally.steps,
-            late=tuple(late),
-            duration=time.monotonic() - began,
-            lockstep=lockstep,
-            final=final,
-            dropped={**self.drops.as_dict(), **({"late_cmd": self.late_cmds} if self.late_cmds else {})},
-        )
-        self.tick_pub.put(tick.encode())
+        t, sums = self.logic.t - 1, (tally.covered, tally.engaged, tally.steps)
+        duration = time.monotonic() - began
+        dropped = {**self.drops.as_dict(), **({"late_cmd": self.late_cmds} if self.late_cmds else {})}
+
+        def publish() -> None:
+            tick = wire.Tick(
+                t=t, ids=roster, x=tuple(x), s=tuple(s), y=tuple(y), covered=tuple(covered),
+                engaged=facts.engaged, covered_sum=sums[0], engaged_sum=sums[1], steps=sums[2],
+                late=tuple(late), duration=duration, lockstep=lockstep, final=final, dropped=dropped,
+            )  # fmt: skip
+            self.tick_pub.put(tick.encode())
+
+        return publish
 
     # ------------------------------------------------------------ lockstep
     def run_lockstep(self, deadline: float, pace: float | None, watch: node.ParentWatch) -> None:
@@ -230,11 +235,14 @@ class WorldNode:
         # Agents wait for each other's states at most half the deadline, so a
         # missing peer still leaves them time to send their command.
         wait = deadline / 2
+        publish_facts: Callable[[], None] | None = None  # the previous tick's
         for t in range(steps):
             began = time.monotonic()
             watch.check()
             obs = self.logic.observe(sorted(self.alive), lockstep=True, wait=wait)
             self.publish_obs(obs, True, HUB_WAIT_LOCKSTEP * wait)
+            if publish_facts is not None:
+                publish_facts()
             waiting = set(self.logic.roster)
             cmds: dict[int, wire.Cmd] = {}
             end = began + deadline
@@ -251,11 +259,13 @@ class WorldNode:
                         self.late_cmds += 1
                 elif isinstance(got, int):
                     waiting.discard(got)  # left mid-tick: the barrier lets it go
-            self.close_tick(cmds, sorted(waiting), began, True, t == steps - 1)
+            publish_facts = self.close_tick(cmds, sorted(waiting), began, True, t == steps - 1)
             if pace:
                 rest = began + 1.0 / pace - time.monotonic()
                 if rest > 0:
                     time.sleep(rest)
+        if publish_facts is not None:
+            publish_facts()
 
     # ----------------------------------------------------------- real-time
     def run_realtime(self, rate: float, watch: node.ParentWatch) -> None:
@@ -287,7 +297,7 @@ class WorldNode:
             for i, c in cmds.items():
                 applied[i] = c.t
             late = [i for i in roster if i not in fresh]
-            self.close_tick(cmds, late, began, False, t == steps - 1)
+            self.close_tick(cmds, late, began, False, t == steps - 1)()
             schedule.closed(time.monotonic())
 
     def summary(self) -> dict[str, Any]:
