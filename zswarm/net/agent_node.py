@@ -110,7 +110,11 @@ class AgentNode:
     def ready(self) -> bool:
         obs = self.pending
         assert obs is not None
-        return self.bundle_of_tick() is not None or self.store.missing(obs.roster) == 0
+        if self.bundle_of_tick() is not None:
+            return True
+        # While it reads the hub no states come, and counting the missing
+        # ones (the roster's N ids) at every Obs would be wasted.
+        return self.reads_directly() and self.store.missing(obs.roster) == 0
 
     def candidates(self) -> CandidateRows:
         obs, own, b = self.pending, self.own, self.bundle
