@@ -243,12 +243,13 @@ def ceiling(n: int, rounds: int) -> float:
 # The hub pattern of a lockstep tick with nothing else: a coordinator sends
 # each peer one message ("Obs"), each peer answers the hub ("State"), the hub
 # sends one message to all once it has N ("Bundle"), each peer then answers
-# the coordinator ("Cmd"). Every process reads on its main thread from ring
-# channels and runs Zenoh on one worker thread, as zswarm's processes do.
+# the coordinator ("Cmd"). Peers and hub answer in direct callbacks on
+# Zenoh's one worker thread (`node.direct`), as zswarm's agents and hub do.
 HUB_PATTERN = r"""
-import os, struct, sys, json
+import os, struct, sys, json, threading
 os.environ.setdefault("ZENOH_RUNTIME", sys.argv[4])
 import zenoh
+from zswarm.net.node import direct
 role, ep, arg = sys.argv[1], sys.argv[2], int(sys.argv[3])
 c = zenoh.Config()
 c.insert_json5("mode", '"client"')
@@ -258,27 +259,39 @@ c.insert_json5("transport/shared_memory/enabled", "false")
 s = zenoh.open(c)
 B = dict(congestion_control=zenoh.CongestionControl.BLOCK, priority=zenoh.Priority.INTERACTIVE_HIGH)
 rnd = lambda smp: struct.unpack("<q", smp.payload.to_bytes()[:8])[0]
+stop = threading.Event()
+def fail(exc):
+    print(repr(exc), file=sys.stderr)
+    stop.set()
 try:
     if role == "peer":
-        obs = s.declare_subscriber(f"hp/obs/{arg}", zenoh.handlers.RingChannel(8))
-        bun = s.declare_subscriber("hp/bundle", zenoh.handlers.RingChannel(8))
         st, cmd = s.declare_publisher(f"hp/st/{arg}", **B), s.declare_publisher(f"hp/cmd/{arg}", **B)
+        def on_obs(smp):
+            r = rnd(smp)
+            if r < 0:
+                stop.set()
+            else:
+                st.put(struct.pack("<q", r) + bytes(100))
+        def on_bundle(smp):
+            cmd.put(struct.pack("<q", rnd(smp)) + bytes(40))
+        held = [s.declare_subscriber(f"hp/obs/{arg}", direct(on_obs, fail)),
+                s.declare_subscriber("hp/bundle", direct(on_bundle, fail))]
         tok = s.liveliness().declare_token(f"hp/alive/{arg}")
-        while (r := rnd(obs.recv())) >= 0:
-            st.put(struct.pack("<q", r) + bytes(100))
-            while rnd(bun.recv()) != r:
-                pass
-            cmd.put(struct.pack("<q", r) + bytes(40))
     else:
-        sts = s.declare_subscriber("hp/st/*", zenoh.handlers.RingChannel(4 * arg + 16))
         pub = s.declare_publisher("hp/bundle", **B)
-        tok = s.liveliness().declare_token("hp/alive/hub")
         got = {}
-        while (r := rnd(sts.recv())) >= 0:
+        def on_state(smp):
+            r = rnd(smp)
+            if r < 0:
+                stop.set()
+                return
             got[r] = got.get(r, 0) + 1
             if got[r] == arg:
                 pub.put(struct.pack("<q", r) + bytes(88 * arg))
                 del got[r]
+        held = [s.declare_subscriber("hp/st/*", direct(on_state, fail))]
+        tok = s.liveliness().declare_token("hp/alive/hub")
+    stop.wait()
 finally:
     s.close()
 """

@@ -2,8 +2,8 @@
 
 Why it exists: agents that read each other directly need N^2 deliveries a
 tick, and on one machine each costs a Python wake-up and a decode (at
-N = 50 about 20 lockstep ticks/s read directly, against about 40-56
-through the hub; README "How a process reads its messages"). Through the
+N = 50 about 17 lockstep ticks/s read directly, against 52-73 through
+the hub on 2026-12-13; README "How a process reads its messages"). Through the
 hub a tick is N States in and one Bundle out, which the router fans out in
 Rust. The hub runs no
 strategy: each agent still picks its k nearest from the bundle, exactly
