@@ -7,10 +7,11 @@ messages (`wire`) or of the strategy (`logic`).
 
 Lifecycle rules learnt the hard way (see ZENOH-NOTES.md): a process must
 close its session in `finally`, SIGTERM must become SystemExit so that the
-`finally` runs, and Zenoh callbacks must be tiny. The world, hub and monitor
-read per-tick messages on their main thread from `Channel`s, and occasional
-events (liveliness, counters) come through callbacks into an `Inbox`; an
-agent handles everything where it arrives, in `direct` callbacks.
+`finally` runs, and Zenoh callbacks must not block. Agents and the hub
+handle every message on the Zenoh thread that receives it (`Reactor`,
+`direct`); the world reads its per-tick messages on its main thread from
+`Channel`s; occasional events (liveliness, counters, the monitor's ticks)
+come through callbacks into an `Inbox`.
 """
 
 from __future__ import annotations
@@ -552,6 +553,12 @@ class Reactor:
     and undeclares subscribers, which it never does under the lock or inside
     a callback). A callback's exception goes to `fail`, and the main thread
     raises it.
+
+    A put in a callback is sent by the very thread that runs it, once the
+    callback returns. It could only wait if the link's queue (two 64 KB
+    batches per priority) were full of unsent messages, which needs a socket
+    nobody reads; each callback puts one message, and Zenoh closes a link
+    blocked for `wait_before_close` (5 s by default).
     """
 
     def __init__(self) -> None:

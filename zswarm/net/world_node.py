@@ -236,36 +236,39 @@ class WorldNode:
         # missing peer still leaves them time to send their command.
         wait = deadline / 2
         publish_facts: Callable[[], None] | None = None  # the previous tick's
-        for t in range(steps):
-            began = time.monotonic()
-            watch.check()
-            obs = self.logic.observe(sorted(self.alive), lockstep=True, wait=wait)
-            self.publish_obs(obs, True, HUB_WAIT_LOCKSTEP * wait)
+        try:
+            for t in range(steps):
+                began = time.monotonic()
+                watch.check()
+                obs = self.logic.observe(sorted(self.alive), lockstep=True, wait=wait)
+                self.publish_obs(obs, True, HUB_WAIT_LOCKSTEP * wait)
+                if publish_facts is not None:
+                    publish_facts()
+                    publish_facts = None
+                waiting = set(self.logic.roster)
+                cmds: dict[int, wire.Cmd] = {}
+                end = began + deadline
+                while waiting:
+                    item = self.next_item(end)
+                    if item is None:
+                        break
+                    got = self.handle(item)
+                    if isinstance(got, wire.Cmd):
+                        if got.t == t and got.id in waiting:
+                            cmds[got.id] = got
+                            waiting.discard(got.id)
+                        elif got.t < t:
+                            self.late_cmds += 1
+                    elif isinstance(got, int):
+                        waiting.discard(got)  # left mid-tick: the barrier lets it go
+                publish_facts = self.close_tick(cmds, sorted(waiting), began, True, t == steps - 1)
+                if pace:
+                    rest = began + 1.0 / pace - time.monotonic()
+                    if rest > 0:
+                        time.sleep(rest)
+        finally:  # also on a signal: a tick stepped is a tick logged
             if publish_facts is not None:
                 publish_facts()
-            waiting = set(self.logic.roster)
-            cmds: dict[int, wire.Cmd] = {}
-            end = began + deadline
-            while waiting:
-                item = self.next_item(end)
-                if item is None:
-                    break
-                got = self.handle(item)
-                if isinstance(got, wire.Cmd):
-                    if got.t == t and got.id in waiting:
-                        cmds[got.id] = got
-                        waiting.discard(got.id)
-                    elif got.t < t:
-                        self.late_cmds += 1
-                elif isinstance(got, int):
-                    waiting.discard(got)  # left mid-tick: the barrier lets it go
-            publish_facts = self.close_tick(cmds, sorted(waiting), began, True, t == steps - 1)
-            if pace:
-                rest = began + 1.0 / pace - time.monotonic()
-                if rest > 0:
-                    time.sleep(rest)
-        if publish_facts is not None:
-            publish_facts()
 
     # ----------------------------------------------------------- real-time
     def run_realtime(self, rate: float, watch: node.ParentWatch) -> None:
