@@ -190,6 +190,7 @@ class AgentDriver(node.Reactor):
                 session.declare_subscriber(keys.hub_states, self.direct(self.on_bundle)),
             ]
         self.states_sub: Any = None
+        self.state_keys: list[zenoh.KeyExpr] = []
         self.follow_hub()
         # Declared last: whoever sees the token can rely on the subscriptions.
         self.held.append(liveliness.declare_token(keys.agent_alive(i)))
@@ -251,14 +252,19 @@ class AgentDriver(node.Reactor):
         if direct and self.states_sub is None:
             # Remote states only: its own would come back inside its own put,
             # under the lock (the local copy is authoritative anyway).
+            keys, others = self.me.keys, (i for i in range(self.me.params.n_agents) if i != self.me.id)
+            self.state_keys = node.declare_keys(self.session, map(keys.state, others))
             self.states_sub = self.session.declare_subscriber(
-                self.me.keys.all_states, self.direct(self.on_state), allowed_origin=zenoh.Locality.REMOTE
+                keys.all_states, self.direct(self.on_state), allowed_origin=zenoh.Locality.REMOTE
             )
             if self.me.use_hub:
                 node.log(self.name, "no hub alive: reading the other agents' states directly")
         elif not direct and self.states_sub is not None:
             self.states_sub.undeclare()
             self.states_sub = None
+            for k in self.state_keys:
+                self.session.undeclare(k)
+            self.state_keys = []
             node.log(self.name, "reading the hub's bundles")
 
     def serve(self, watch: node.ParentWatch) -> None:

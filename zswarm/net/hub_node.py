@@ -112,6 +112,7 @@ class HubDriver(node.Reactor):
         liveliness = session.liveliness()
         self.held: list[Any] = [  # undeclared when collected: keep them
             liveliness.declare_subscriber(keys.all_agent_alive, self.direct(self.on_alive), history=True),
+            node.declare_keys(session, (keys.state(i) for i in range(hub.params.n_agents))),
             session.declare_subscriber(keys.all_states, self.direct(self.on_state)),
             session.declare_subscriber(keys.roster, self.direct(self.on_roster)),
         ]

@@ -27,7 +27,7 @@ import signal
 import sys
 import threading
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Iterable
 from pathlib import Path
 from typing import Any
 
@@ -528,6 +528,19 @@ def _keep_thread_state() -> None:
     PyGILState_Ensure nests, and the state lives while the count is > 0)."""
     ctypes.pythonapi.PyGILState_Ensure()
     _KEPT_STATES.add(threading.get_ident())
+
+
+def declare_keys(session: zenoh.Session, key_exprs: Iterable[str]) -> list[zenoh.KeyExpr]:
+    """Declare the concrete keys a wildcard subscription will receive on
+    (every agent's state key, say); keep the result while subscribed.
+
+    Zenoh matches a declared key against the session's subscriptions once
+    and keeps the answer; a key it has not seen declared is matched again
+    for every sample (`Resource::get_matches`: a tenth of the hub's CPU in
+    `perf`; measured in a receiving process, about 4.2-6.2 against
+    2.5-4.7 µs per sample).
+    """
+    return [session.declare_keyexpr(k) for k in key_exprs]
 
 
 def presence(sample: zenoh.Sample) -> bytes | None:

@@ -134,6 +134,7 @@ class WorldNode:
         self.logic = WorldLogic(params)
         self.waker = node.Waker()
         self.inbox = node.Inbox(self.waker)
+        self.cmd_keys = node.declare_keys(session, (keys.cmd(i) for i in range(params.n_agents)))
         self.cmds_in = node.Channel(session, keys.all_cmds, self.waker, 4 * params.n_agents + 16)
         self.drops = wire.Drops()
         self.alive: set[int] = set()
