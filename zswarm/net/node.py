@@ -401,12 +401,13 @@ class Waker:
 class Channel:
     """A subscription read on the main thread, with a deadline.
 
-    Why not a callback: a callback runs Python on a Zenoh thread, and that
-    plus the hand-over to the main thread cost about 2-3x more per message
-    than the main thread taking the sample from a channel itself (measured
-    140-160 against 45-75 microseconds per message received and answered).
-    A ring buffer keeps the newest `capacity` samples, so a flood or a frozen
-    reader can never block Zenoh's threads.
+    For a main loop that owns its time (the world's tick). Handing samples
+    from a plain (indirect) callback to the main thread cost about 2-3x more
+    per message than the main thread taking them from a channel itself
+    (measured 140-160 against 45-75 microseconds per message received and
+    answered); handling them in a `direct` callback instead (`Reactor`) is
+    cheaper still. A ring buffer keeps the newest `capacity` samples, so a
+    flood or a frozen reader can never block Zenoh's threads.
     """
 
     def __init__(self, session: zenoh.Session, key_expr: str, waker: Waker, capacity: int,
