@@ -18,7 +18,13 @@ Runs `zswarm up` (embedded router on a free loopback port) and measures:
 
 Goals on the 2-core machine: >= 50 lockstep ticks/s at N = 50, and 10 Hz
 real-time with < 1 % late ticks at N = 50. Timings on a shared machine are
-noisy: the 1-minute load average before each run is printed beside it.
+noisy, so beside each run are three gauges of the machine: the 1-minute
+load average before it, 'ref us' just before it (one agent decision, N = 50
+and k = 20, in a warm loop in this process: the interpreter's speed on warm
+caches) and 'steal %' during it (the share of the machine's CPU time the
+hypervisor gave to other guests, from /proc/stat). The CPU time of one
+agent's tick, the same work in every run, is the figure that says how fast
+the machine ran the swarm.
 
     python tools/bench_net.py             # the full table (a few minutes)
     python tools/bench_net.py --quick     # fewer ticks
@@ -38,6 +44,13 @@ import tempfile
 import time
 from pathlib import Path
 from typing import Any
+
+
+def machine_jiffies() -> tuple[int, int]:
+    """(stolen, all) CPU time of the whole machine so far, in clock ticks
+    (/proc/stat): time the hypervisor gave to other guests shows as stolen."""
+    fields = [int(f) for f in Path("/proc/stat").read_text().split("\n", 1)[0].split()[1:]]
+    return fields[7], sum(fields[:8])  # user nice system idle iowait irq softirq steal
 
 
 def rss_mib(pid: int) -> float | None:
@@ -81,6 +94,31 @@ def group(name: str) -> str:
     return "agents" if name.startswith("agent") else name
 
 
+def reference_us() -> float:
+    """The machine's speed now: microseconds per agent decision in a warm
+    loop (`one_agent.decide_one`, 50 candidates, k = 20; the best of five
+    batches of 0.1 s, since a shared machine only ever slows a batch)."""
+    from zswarm.core import one_agent
+    from zswarm.core.state import NONE
+    from zswarm.params import Params
+
+    params = Params(n_agents=50, k=20)
+    ids = list(range(50))
+    rows = [float(v) for i in ids for v in ((7 * i) % 50 * 0.5, (11 * i) % 50 * 0.5, 12.5, 12.5)]
+    share_t = [i % 7 - 3 for i in ids]  # stamps -3..3: valid early in a batch, expired later
+    row = one_agent.Row(id=3, x=(rows[12], rows[13]), v=(0.05, -0.05), a_r=2.0, p_self=(0.0, 0.0),
+                        t_self=NONE, p_att=(0.0, 0.0), t_att=NONE, tracking=False)  # fmt: skip
+    best = float("inf")
+    for _ in range(5):
+        count, start = 0, time.perf_counter()
+        while (elapsed := time.perf_counter() - start) < 0.1:
+            for t in range(100):
+                one_agent.decide_one(row, ids, rows, share_t, t, params)
+            count += 100
+        best = min(best, 1e6 * elapsed / count)
+    return best
+
+
 def run_up(n: int, ticks: int, flags: list[str], workdir: Path, name: str) -> dict[str, Any]:
     run_dir = workdir / name.replace(" ", "_")
     k = min(20, n - 1)
@@ -88,11 +126,11 @@ def run_up(n: int, ticks: int, flags: list[str], workdir: Path, name: str) -> di
     argv = [sys.executable, "-m", "zswarm.cli", "up", "--agents", str(n), "--k", str(k),
             "--ticks", str(ticks), *flags, "--run-dir", str(run_dir), "--quiet",
             "--swarm", swarm]  # fmt: skip
-    load = os.getloadavg()[0]
+    load, ref = os.getloadavg()[0], reference_us()
     proc = subprocess.Popen(argv, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, start_new_session=True)
     rss: list[float] = []
     # CPU per tick of each kind of process, between 20 % and 80 % of the run.
-    marks: list[tuple[int, dict[str, float]]] = []
+    marks: list[tuple[int, dict[str, float], tuple[int, int]]] = []
     try:
         table = run_dir / "processes.json"
         log = run_dir / "monitor.jsonl"
@@ -108,7 +146,7 @@ def run_up(n: int, ticks: int, flags: list[str], workdir: Path, name: str) -> di
                     c = cpu_seconds(pid)
                     if c is not None:
                         cpu[group(pname)] = cpu.get(group(pname), 0.0) + c
-                marks.append((t, cpu))
+                marks.append((t, cpu, machine_jiffies()))
                 # Memory once every agent has exchanged full-size messages.
                 rss = [r for r in (rss_mib(pid) for pn, pid in pids.items() if pn.startswith("agent")) if r]
         out = proc.communicate()[0].decode()
@@ -125,9 +163,11 @@ def run_up(n: int, ticks: int, flags: list[str], workdir: Path, name: str) -> di
         if "t" in r and "event" not in r
     )
     cpu_ms: dict[str, float] = {}
+    steal = float("nan")
     if len(marks) == 2 and marks[1][0] > marks[0][0]:
-        (t0, a), (t1, b) = marks
+        (t0, a, (s0, j0)), (t1, b, (s1, j1)) = marks
         cpu_ms = {g: 1000 * (b[g] - a[g]) / (t1 - t0) for g in b if g in a}
+        steal = 100.0 * (s1 - s0) / max(j1 - j0, 1)
     return {
         "name": name,
         "n": n,
@@ -140,6 +180,8 @@ def run_up(n: int, ticks: int, flags: list[str], workdir: Path, name: str) -> di
         "p99_ms": durations[min(len(durations) - 1, int(0.99 * len(durations)))],
         "rss_mib": statistics.median(rss) if rss else float("nan"),
         "load": load,
+        "ref_us": ref,
+        "steal_pct": steal,
         "cpu_ms": cpu_ms,
     }
 
@@ -345,6 +387,12 @@ def hub_ceiling(n: int, rounds: int) -> float:
 GOAL_ROWS = ("lockstep N=50", "real-time 10 Hz N=50")
 
 
+def per_agent_ms(row: dict[str, Any]) -> float:
+    """CPU per tick of one agent process, on average (ms)."""
+    agents = row["cpu_ms"].get("agents")
+    return float("nan") if agents is None else agents / row["n"]
+
+
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--quick", action="store_true", help="fewer ticks per run")
@@ -382,7 +430,7 @@ def main() -> int:
     print(f"\nzswarm distributed runtime on {os.cpu_count()} cores")
     head = (
         f"{'run':<24}{'ticks':>7}{'ticks/s':>9}{'late %':>8}{'stretched %':>13}{'median ms':>11}"
-        f"{'p99 ms':>9}{'agent RSS MiB':>15}{'load':>6}"
+        f"{'p99 ms':>9}{'agent RSS MiB':>15}{'load':>6}{'ref us':>8}"
     )
     print(head)
     print("-" * len(head))
@@ -390,25 +438,30 @@ def main() -> int:
         print(
             f"{r['name']:<24}{r['ticks']:>7}{r['rate']:>9.1f}{r['late_pct']:>8.2f}{r['stretched_pct']:>13.2f}"
             f"{r['median_ms']:>11.2f}"
-            f"{r['p99_ms']:>9.2f}{r['rss_mib']:>15.1f}{r['load']:>6.1f}"
+            f"{r['p99_ms']:>9.2f}{r['rss_mib']:>15.1f}{r['load']:>6.1f}{r['ref_us']:>8.1f}"
         )
     print("\nCPU per tick (ms, all processes of a kind, from 20 % to 80 % of each run)")
     groups = ("agents", "world", "hub", "router", "monitor")
-    print(f"{'run':<24}" + "".join(f"{g:>9}" for g in groups) + f"{'per agent':>11}")
+    print(f"{'run':<24}" + "".join(f"{g:>9}" for g in groups) + f"{'per agent':>11}{'steal %':>9}")
     for r in rows:
         c = r["cpu_ms"]
         cells = "".join(f"{c[g]:>9.2f}" if g in c else f"{'-':>9}" for g in groups)
-        per_agent = f"{c['agents'] / r['n']:>11.3f}" if "agents" in c else ""
-        print(f"{r['name']:<24}{cells}{per_agent}")
+        print(f"{r['name']:<24}{cells}{per_agent_ms(r):>11.3f}{r['steal_pct']:>9.2f}")
     if args.repeat > 1:
         print(f"\ngoal rows over {args.repeat} runs: median [min - max]")
         for name, runs in repeats.items():
             if name in GOAL_ROWS:
-                rate, late = [r["rate"] for r in runs], [r["late_pct"] for r in runs]
-                print(
-                    f"{name:<24} ticks/s {statistics.median(rate):6.1f} [{min(rate):.1f} - {max(rate):.1f}]"
-                    f"   late % {statistics.median(late):5.2f} [{min(late):.2f} - {max(late):.2f}]"
-                )
+                figures = {
+                    "ticks/s": [r["rate"] for r in runs], "late %": [r["late_pct"] for r in runs],
+                    "ms CPU per agent tick": [per_agent_ms(r) for r in runs],
+                    "ref us": [r["ref_us"] for r in runs], "steal %": [r["steal_pct"] for r in runs],
+                }  # fmt: skip
+                print(name)
+                for label, values in figures.items():
+                    v = [x for x in values if x == x]  # a run too short for its CPU marks gives NaN
+                    spread = f"{statistics.median(v):8.4g} [{min(v):.4g} - {max(v):.4g}]" if v else "       -"
+                    print(f"  {label:<22}{spread}")
+                print("  one by one (ticks/s): " + ", ".join(f"{r['rate']:.1f}" for r in runs))
     if args.ceiling:
         print("\nbare Zenoh ceilings (no strategy, no validation), rounds/s")
         print(f"{'N':>5}{'all to all':>12}{'hub pattern':>13}")
