@@ -45,6 +45,10 @@ import time
 from pathlib import Path
 from typing import Any
 
+from zswarm.core import one_agent
+from zswarm.core.state import NONE
+from zswarm.params import Params
+
 
 def machine_jiffies() -> tuple[int, int]:
     """(stolen, all) CPU time of the whole machine so far, in clock ticks
@@ -98,10 +102,6 @@ def reference_us() -> float:
     """The machine's speed now: microseconds per agent decision in a warm
     loop (`one_agent.decide_one`, 50 candidates, k = 20; the best of five
     batches of 0.1 s, since a shared machine only ever slows a batch)."""
-    from zswarm.core import one_agent
-    from zswarm.core.state import NONE
-    from zswarm.params import Params
-
     params = Params(n_agents=50, k=20)
     ids = list(range(50))
     rows = [float(v) for i in ids for v in ((7 * i) % 50 * 0.5, (11 * i) % 50 * 0.5, 12.5, 12.5)]
