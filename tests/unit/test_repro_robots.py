@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import math
 import pickle
+from contextlib import closing
 from dataclasses import replace
 
 import numpy as np
@@ -18,11 +19,13 @@ from zswarm.repro.robots import (
     RobotSetup,
     drive_substep,
     experiment,
+    experiments,
     report_positions,
     robot_seed,
     run_robots,
     target_start,
 )
+from zswarm.sim.executors import LocalPool
 
 SETUP = RobotSetup()
 PARAMS = SETUP.params(memory=True, seed=1)
@@ -173,9 +176,31 @@ def test_experiment_uses_distinct_seeds_per_run_and_condition() -> None:
     assert exp.with_memory[0].path_x is not None and exp.with_memory[1].path_x is None
 
 
+def test_experiments_over_processes_equal_the_experiments_run_here() -> None:
+    setups = [replace(SETUP, runs=2, duration_s=6.0), replace(SETUP, runs=1, duration_s=4.5, latency_s=0.0)]
+    here = experiments(setups, base_seed=3)
+    ends: list[None] = []
+    with closing(LocalPool(2)) as pool:
+        there = experiments(setups, base_seed=3, executor=pool, on_run=lambda: ends.append(None))
+    assert len(ends) == 2 * (2 + 1)
+    for a, b in zip(here, there, strict=True):
+        assert a.setup == b.setup and a.welch == b.welch
+        for ra, rb in zip(a.with_memory + a.without_memory, b.with_memory + b.without_memory, strict=True):
+            assert (ra.seed, ra.tracking, ra.engagement, ra.robot_speed) == (
+                rb.seed,
+                rb.tracking,
+                rb.engagement,
+                rb.robot_speed,
+            )
+            assert (ra.path_x is None) == (rb.path_x is None)
+            if ra.path_x is not None:
+                assert np.array_equal(ra.path_x, rb.path_x) and np.array_equal(ra.path_y, rb.path_y)
+
+
 def test_sensitivity_has_the_rows_it_claims() -> None:
     small = replace(SETUP, runs=2, duration_s=6.0)
-    sens = command.sensitivity(small, 0, big=False)
+    exp, sens = command.robot_experiments(small, 0, sensitive=True, big=False, workers=1, progress=False)
+    assert sens is not None and sens.rows[0][2] is exp  # the chosen setup's runs, run once
     labels = [label for label, _, _ in sens.rows]
     assert labels[0] == "chosen setup" and sens.rows[0][1] == small
     assert [st.latency_s for label, st, _ in sens.rows if label.startswith("latency")] == list(
@@ -193,8 +218,8 @@ def test_sensitivity_has_the_rows_it_claims() -> None:
         # Each row changes one thing from the chosen setup.
         changed = {k for k, v in st.to_dict().items() if v != small.to_dict()[k]}
         assert len(changed) <= 1, label
-    big = command.sensitivity(replace(small, duration_s=1.5), 0, big=True)
-    assert big.rows[-1][0] == "chosen setup, 100 runs" and big.rows[-1][1].runs == 100
+    _, big = command.robot_experiments(replace(small, duration_s=1.5), 0, True, True, 1, False)
+    assert big is not None and big.rows[-1][0] == "chosen setup, 100 runs" and big.rows[-1][1].runs == 100
 
 
 def test_bad_setups_are_refused() -> None:

@@ -189,23 +189,38 @@ class Limits:
 
 
 def drive_substep(body: DriveState, v_cmd: F64, lim: Limits) -> DriveState:
-    """One substep of the bodies following their active commands within their limits."""
+    """One substep of the bodies following their active commands within their limits.
+
+    The robot experiment calls this millions of times on a handful of robots,
+    so numpy's per-call cost dominates: clips are written as the maximum and
+    minimum ufuncs they are made of (the same values), and the position
+    update fills one array instead of stacking two.
+    """
     dt = lim.dt
-    s_cmd = np.sqrt(v_cmd[:, 0] ** 2 + v_cmd[:, 1] ** 2)
+    vx, vy = v_cmd[:, 0], v_cmd[:, 1]
+    s_cmd = np.sqrt(vx * vx + vy * vy)
     moving = s_cmd > 0  # a zero command has no direction: brake, keep the heading
-    want = np.arctan2(v_cmd[:, 1], v_cmd[:, 0])
+    want = np.arctan2(vy, vx)
     err = np.where(moving, _wrap(want - body.heading), 0.0)
+    abs_err = np.abs(err)
     # The fastest turn that can still stop on the commanded heading.
-    mag = np.minimum(np.minimum(lim.omega_max, np.sqrt(2 * lim.turn_accel * np.abs(err))), np.abs(err) / dt)
-    turn = np.clip(np.sign(err) * mag, body.turn - lim.turn_accel * dt, body.turn + lim.turn_accel * dt)
-    turn = np.clip(turn, -lim.omega_max, lim.omega_max)
+    mag = np.minimum(np.minimum(lim.omega_max, np.sqrt(2 * lim.turn_accel * abs_err)), abs_err / dt)
+    turn_step = lim.turn_accel * dt
+    turn = np.minimum(np.maximum(np.sign(err) * mag, body.turn - turn_step), body.turn + turn_step)
+    turn = np.minimum(np.maximum(turn, -lim.omega_max), lim.omega_max)
     heading = _wrap(body.heading + turn * dt)
     aligned = np.where(moving, s_cmd * np.maximum(0.0, np.cos(_wrap(want - heading))), 0.0)
     budget = lim.v_max * (1.0 - np.abs(turn) / lim.omega_max)  # wheel speed the turn leaves
-    speed = np.clip(aligned, body.speed - lim.accel * dt, body.speed + lim.accel * dt)
-    speed = np.clip(speed, 0.0, budget)
-    step = (speed * dt)[:, None] * np.stack([np.cos(heading), np.sin(heading)], axis=1)
-    x = np.clip(body.x + step, lim.margin, lim.arena - lim.margin)
+    speed_step = lim.accel * dt
+    speed = np.minimum(np.maximum(aligned, body.speed - speed_step), body.speed + speed_step)
+    speed = np.minimum(np.maximum(speed, 0.0), budget)
+    travel = speed * dt
+    x = np.empty_like(body.x)
+    x[:, 0] = travel * np.cos(heading)
+    x[:, 1] = travel * np.sin(heading)
+    x += body.x
+    np.maximum(x, lim.margin, out=x)
+    np.minimum(x, lim.arena - lim.margin, out=x)
     return DriveState(x=x, heading=heading, speed=speed, turn=turn)
 
 

@@ -30,7 +30,7 @@ from zswarm.repro.data import Table
 from zswarm.repro.plan import PRESETS, Grid, Plan, plan
 from zswarm.repro.report import RunInfo, Sensitivity, render, write_csv
 from zswarm.sim import executors
-from zswarm.sim.sweep import load_done, run_key, run_sweep
+from zswarm.sim.sweep import Progress, load_done, run_key, run_sweep
 
 LIST_FLAGS = {  # flag -> (Grid field, element type)
     "ks": ("ks", int),
@@ -254,7 +254,7 @@ SENSITIVITY_TURN_DEG_S = (20.0, 40.0, 160.0, 360.0)
 SENSITIVITY_START_M = (1.0, 1.5, 2.0, 2.5)
 
 
-def sensitivity(setup: robots.RobotSetup, base_seed: int, big: bool) -> Sensitivity:
+def sensitivity_variants(setup: robots.RobotSetup, big: bool) -> list[tuple[str, robots.RobotSetup]]:
     """Table 1 under other loop latencies, turn rates and target starts (and more runs), for the report."""
     variants: list[tuple[str, robots.RobotSetup]] = [("chosen setup", setup)]
     variants += [(f"latency {s:g} s", replace(setup, latency_s=s)) for s in SENSITIVITY_LATENCY_S]
@@ -264,7 +264,28 @@ def sensitivity(setup: robots.RobotSetup, base_seed: int, big: bool) -> Sensitiv
     ]
     if big:
         variants.append(("chosen setup, 100 runs", replace(setup, runs=100)))
-    return Sensitivity([(label, st, robots.experiment(st, base_seed)) for label, st in variants])
+    return variants
+
+
+def robot_experiments(
+    setup: robots.RobotSetup, base_seed: int, sensitive: bool, big: bool, workers: int | None, progress: bool
+) -> tuple[robots.RobotExperiment, Sensitivity | None]:
+    """The robot experiment and, if `sensitive`, the sensitivity table, all runs over local processes.
+
+    The table's first row is the chosen setup itself, the same runs as the
+    experiment, so they run once.
+    """
+    variants = sensitivity_variants(setup, big) if sensitive else [("chosen setup", setup)]
+    total = 2 * sum(st.runs for _, st in variants)
+    bar = Progress(total, label="robot runs") if progress else None
+    with closing(executors.LocalPool(workers)) as pool:
+        exps = robots.experiments([st for _, st in variants], base_seed, pool, bar.advance if bar else None)
+    sens = (
+        Sensitivity([(label, st, e) for (label, st), e in zip(variants, exps, strict=True)])
+        if sensitive
+        else None
+    )
+    return exps[0], sens
 
 
 def run(args: argparse.Namespace) -> int:
@@ -331,12 +352,16 @@ def _finish(
     table = Table.from_records(records)
     exp = sens = None
     if setup.runs > 0:
-        _say(f"robot experiment: {setup.runs} runs with and {setup.runs} without memory ...")
-        exp = robots.experiment(setup, grid.base_seed)
+        sensitive = not args.no_sensitivity and setup.runs >= 2
+        _say(
+            f"robot experiment: {setup.runs} runs with and {setup.runs} without memory"
+            + (", and the sensitivity table" if sensitive else "")
+            + " ..."
+        )
+        exp, sens = robot_experiments(
+            setup, grid.base_seed, sensitive, not args.quick, args.workers, not args.quiet
+        )
         _say("  " + robots.summary_line(exp))
-        if not args.no_sensitivity and setup.runs >= 2:
-            _say("robot sensitivity table ...")
-            sens = sensitivity(setup, grid.base_seed, big=not args.quick)
     outcome = None
     if exp is not None and exp.welch is not None:
         outcome = claims.RobotOutcome(exp.percent(True), exp.percent(False), exp.welch.p)

@@ -46,8 +46,9 @@ from __future__ import annotations
 
 import math
 import time
+from collections.abc import Callable, Sequence
 from dataclasses import asdict, dataclass, replace
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -76,6 +77,9 @@ from zswarm.core.state import F64, Agents, Targets, initial_world
 from zswarm.core.targets import contact_d2, coverage, move_targets
 from zswarm.params import ParamError, Params
 from zswarm.repro.stats import WelchResult, summarise, welch_t_test
+
+if TYPE_CHECKING:
+    from zswarm.sim.executors import Executor
 
 # rng purposes of the robot experiment (the core uses 1-8, the robot model 101-103)
 TARGET_START_X = 104
@@ -288,7 +292,7 @@ class RobotExperiment:
     with_memory: list[RobotRun]
     without_memory: list[RobotRun]
     welch: WelchResult | None  # None with fewer than 2 runs per condition
-    wall_s: float
+    wall_s: float  # the runs' own seconds, summed (they may have run side by side)
 
     def percent(self, memory: bool) -> list[float]:
         return [100 * r.tracking for r in (self.with_memory if memory else self.without_memory)]
@@ -299,15 +303,54 @@ def robot_seed(base_seed: int, memory: bool, run: int) -> int:
     return derive_seed(base_seed, {"experiment": "robots", "memory": memory}, run)
 
 
-def experiment(setup: RobotSetup, base_seed: int = 0) -> RobotExperiment:
+# One robot run of a batch: (setup, memory, seed, record).
+RobotJob = tuple[RobotSetup, bool, int, bool]
+
+
+def _timed_run(indexed: tuple[int, RobotJob]) -> tuple[int, RobotRun, float]:
+    index, (setup, memory, seed, record) = indexed
     start = time.perf_counter()
-    runs = {
-        mem: [run_robots(setup, mem, robot_seed(base_seed, mem, i), record=i == 0) for i in range(setup.runs)]
+    out = run_robots(setup, memory, seed, record)
+    return index, out, time.perf_counter() - start
+
+
+def experiments(
+    setups: Sequence[RobotSetup],
+    base_seed: int = 0,
+    executor: Executor | None = None,
+    on_run: Callable[[], None] | None = None,
+) -> list[RobotExperiment]:
+    """The experiment of each setup, its runs spread over `executor` (default: here, one by one).
+
+    A run depends only on its setup, condition and seed, so where it runs
+    changes nothing in the results; `on_run` is called as each ends.
+    """
+    jobs: list[RobotJob] = [
+        (setup, mem, robot_seed(base_seed, mem, i), i == 0)
+        for setup in setups
         for mem in (True, False)
-    }
-    out = RobotExperiment(setup, runs[True], runs[False], None, 0.0)
-    welch = welch_t_test(out.percent(True), out.percent(False)) if setup.runs >= 2 else None
-    return replace(out, welch=welch, wall_s=time.perf_counter() - start)
+        for i in range(setup.runs)
+    ]
+    done: dict[int, tuple[RobotRun, float]] = {}
+    items = list(enumerate(jobs))
+    results = executor.imap_unordered(_timed_run, items) if executor is not None else map(_timed_run, items)
+    for index, run, seconds in results:
+        done[index] = (run, seconds)
+        if on_run is not None:
+            on_run()
+    out, first = [], 0
+    for setup in setups:
+        mine = [done[first + j] for j in range(2 * setup.runs)]
+        first += 2 * setup.runs
+        runs = [r for r, _ in mine]
+        exp = RobotExperiment(setup, runs[: setup.runs], runs[setup.runs :], None, sum(s for _, s in mine))
+        welch = welch_t_test(exp.percent(True), exp.percent(False)) if setup.runs >= 2 else None
+        out.append(replace(exp, welch=welch))
+    return out
+
+
+def experiment(setup: RobotSetup, base_seed: int = 0) -> RobotExperiment:
+    return experiments([setup], base_seed)[0]
 
 
 def summary_line(exp: RobotExperiment) -> str:
