@@ -238,6 +238,10 @@ def test_an_agent_cannot_write_another_agents_keys_and_a_wrong_password_is_refus
         time.sleep(0.3)
         infos = {r.ok.payload.to_bytes() for r in monitor.get(keys.all_info, timeout=2.0) if r.ok is not None}
         assert {b"agent1", b"world"} <= infos and b"forged" not in infos, infos
+        # ... and lists the swarm's tokens: agent 0's, not the one agent 1 forged.
+        tokens = {str(r.ok.key_expr) for r in monitor.liveliness().get(keys.all_alive, timeout=2.0)
+                  if r.ok is not None}  # fmt: skip
+        assert keys.agent_alive(0) in tokens and keys.agent_alive(2) not in tokens, tokens
         del held
 
     # Credentials: a wrong password, another agent's password, an unknown

@@ -300,3 +300,27 @@ def test_up_secure_starts_the_hub_with_its_own_credentials(procs: Procs, swarm: 
     assert json.loads((run_dir / "summary.json").read_text())["ticks"] == 40
     said = [(run_dir / f"agent{i}.log").read_text() for i in range(3)]
     assert all("reading the hub's bundles" in text for text in said), said
+
+
+def test_doctor_with_the_monitors_credentials_lists_a_secure_swarms_processes(
+    procs: Procs, swarm: str, tmp_path: Path
+) -> None:
+    files, endpoint = secure_router(procs, tmp_path, swarm, 2)
+    keys = wire.Keys(swarm)
+    with (
+        zenoh.open(tls_conf(endpoint, files.configs["agent0"])) as a0,
+        zenoh.open(tls_conf(endpoint, files.configs["world"])) as world,
+    ):
+        held = [a0.liveliness().declare_token(keys.agent_alive(0)),
+                world.liveliness().declare_token(keys.world_alive)]  # fmt: skip
+        time.sleep(0.3)
+        done = subprocess.run(
+            zswarm_cmd("doctor", "--zenoh-config", str(files.configs["monitor"]), "--connect", endpoint,
+                       "--swarm", swarm, "--agents", "2", "--listen-time", "0.5"),
+            capture_output=True, text=True, timeout=60,
+        )  # fmt: skip
+        del held
+    alive = [line for line in done.stdout.splitlines() if "alive" in line]
+    listed = [line for line in alive if f"OK   alive: on swarm {swarm!r}:" in line]
+    assert listed and "world" in listed[0] and "agents 0 (1)" in listed[0], done.stdout + done.stderr
+    assert any("agents 1 of 2 are not alive" in line for line in alive), done.stdout

@@ -41,6 +41,7 @@ from zswarm.doctor.swarm import (
     Offset,
     Reply,
     alive_sources,
+    alive_tokens,
     ask_info,
     check_alive,
     check_clocks,
@@ -132,9 +133,7 @@ def diagnose(args: argparse.Namespace, emit: Callable[[Check], None]) -> list[Ch
         say([opened])
     if session is not None:
         try:
-            tokens = [str(r.ok.key_expr) for r in session.liveliness().get("zswarm/**", timeout=args.timeout)
-                      if r.ok is not None]  # fmt: skip
-            by_swarm = alive_sources(tokens, args.swarm)
+            by_swarm = alive_sources(alive_tokens(session, keys, args.timeout), args.swarm)
             say(check_alive(by_swarm, args.swarm, args.agents))
             replies = ask_info(session, keys, args.timeout)
             say(check_versions(replies, by_swarm.get(args.swarm, [])))

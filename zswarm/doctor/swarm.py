@@ -57,6 +57,17 @@ def doctor_config(args: argparse.Namespace) -> Any:
     return conf
 
 
+def alive_tokens(session: Any, keys: wire.Keys, timeout: float) -> list[str]:
+    """The liveliness tokens the session can see: every swarm's, and this swarm's.
+
+    On a secure router the monitor's credentials may list only their own
+    swarm's tokens, so a query on `zswarm/**` gets nothing there; both are
+    asked at once.
+    """
+    asks = [session.liveliness().get(key, timeout=timeout) for key in ("zswarm/**", keys.all_alive)]
+    return sorted({str(r.ok.key_expr) for ask in asks for r in ask if r.ok is not None})
+
+
 def open_session(args: argparse.Namespace) -> tuple[Any, Check]:
     """(session or None, the check saying how it went)."""
     import zenoh

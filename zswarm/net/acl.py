@@ -143,6 +143,9 @@ def access_control(swarm: str, n_agents: int, by_certificate: bool = False) -> d
         # `zswarm doctor` with the monitor's credentials asks every process's Info.
         _rule("monitor-in-info", "ingress", ["query"], [keys.all_info]),
         _rule("monitor-out-info", "egress", ["reply"], [keys.all_info]),
+        # ... and lists who is alive (a liveliness query on the swarm's tokens).
+        _rule("monitor-in-alive-query", "ingress", ["liveliness_query"], [keys.all_alive]),
+        _rule("monitor-out-alive", "egress", ["liveliness_token"], [keys.all_alive]),
         # `zswarm up`: its events and the faults it injects; it follows the tick and the monitor.
         _rule("up-in", "ingress", ["put"], [keys.event("up"), keys.event("fault")]),
         _rule("up-in-sub", "ingress", ["declare_subscriber"], [keys.tick]),
@@ -172,7 +175,8 @@ def access_control(swarm: str, n_agents: int, by_certificate: bool = False) -> d
                    "hub-out", "hub-out-alive"]},
         {"id": "monitor", "subjects": ["monitor"],
          "rules": [*info["monitor"], "see-subscribers", "monitor-in", "monitor-in-token", "monitor-out",
-                   "monitor-in-history", "monitor-out-history", "monitor-in-info", "monitor-out-info"]},
+                   "monitor-in-history", "monitor-out-history", "monitor-in-info", "monitor-out-info",
+                   "monitor-in-alive-query", "monitor-out-alive"]},
         {"id": "up", "subjects": ["up"],
          "rules": ["see-subscribers", "up-in", "up-in-sub", "up-in-alive", "up-out", "up-out-alive"]},
     ]  # fmt: skip
