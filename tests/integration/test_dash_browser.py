@@ -214,8 +214,12 @@ def test_a_replay_seeks_by_tick_in_headless_chromium(procs: Procs, tmp_path: Pat
         seek(page, "replay-tick", 25)
         page.wait_for_function("dash.frame.t === 25", timeout=10_000)
         assert page.input_value("#replay-seek") == "25" and page.inner_text("#tick") == "25"
+        # The plots show the recording up to where the seek landed, not only from there on.
+        shown = "dash.history.map(r => r.t).join(',')"
+        page.wait_for_function(f"{shown} === '20,21,22,23,24,25'", timeout=10_000)
         seek(page, "replay-seek", 32)  # not recorded: the frame before it
         page.wait_for_function("dash.frame.t === 29", timeout=10_000)
+        page.wait_for_function(f"{shown} === '{','.join(str(t) for t in ticks if t <= 29)}'", timeout=10_000)
         seek(page, "replay-tick", 99)
         page.wait_for_function("$('replay-reply').textContent.includes('outside')", timeout=10_000)
         assert (
@@ -224,6 +228,9 @@ def test_a_replay_seeks_by_tick_in_headless_chromium(procs: Procs, tmp_path: Pat
         )
         page.click("#replay-resume")
         page.wait_for_function("dash.frame.t === 59", timeout=30_000)
+        # Playing on adds the frames the page is sent (a few a second) after those rows.
+        after = [int(t) for t in page.evaluate(shown).split(",")]
+        assert after[:10] == list(range(20, 30)) and after == sorted(set(after)) and after[-1] == 59, after
         assert page.inner_text("#replay-reply") == ""
         page.screenshot(path=str(tmp_path / "replay.png"), full_page=True)
         assert errors == [], errors

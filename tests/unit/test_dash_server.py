@@ -5,8 +5,10 @@ commands; over a real local server (aiohttp's test server)."""
 from __future__ import annotations
 
 import asyncio
+import dataclasses
 import json
 import re
+from collections import deque
 from collections.abc import AsyncIterator, Awaitable, Callable
 from typing import Any
 
@@ -17,7 +19,7 @@ pytest.importorskip("aiohttp")
 from aiohttp.test_utils import TestClient, TestServer
 
 from zswarm.dash.frames import Frame, frame_from_json
-from zswarm.dash.server import STATIC, DashServer, FaultAction
+from zswarm.dash.server import STATIC, DashServer, FaultAction, add_row, history_row
 
 
 def frame(t: int, events: tuple[dict[str, Any], ...] = ()) -> Frame:
@@ -73,6 +75,10 @@ class ReplaySource(FastSource):
         if not self.first_tick <= t <= self.last_tick:
             raise ValueError(f"tick {t} is outside")
         self.calls.append(("seek", t))
+
+    def history(self) -> list[Frame]:
+        landed = [t for op, t in self.calls if op == "seek"][-1]
+        return [frame(t) for t in range(self.first_tick, landed + 1)]
 
     def speed(self, x: float) -> None:
         if type(x) is not float:
@@ -241,9 +247,12 @@ def test_replay_commands_reach_a_replay_source() -> None:
                     ("resume", None), ("close", None)]  # fmt: skip
             for op, value in sent:
                 await ws.send_str(json.dumps({"type": "replay", "op": op, "value": value}))
-            # What the source refuses comes back to the page that asked, in order; the rest is silent.
-            replies = [await receive(ws) for _ in range(2)]
-            assert all(r["type"] == "reply" and r["ok"] is False for r in replies)
+            # What the source refuses comes back to the page that asked, in order; a seek that
+            # lands also sends the rows up to it; the rest is silent.
+            got = [await receive(ws) for _ in range(3)]
+            assert [m["type"] for m in got] == ["history", "reply", "reply"]
+            replies = got[1:]
+            assert all(r["ok"] is False for r in replies)
             assert [r["text"] for r in replies] == ["tick 5 is outside", "speed fast is not allowed"]
             for _ in range(200):
                 if len(source.calls) == 4:
@@ -252,6 +261,35 @@ def test_replay_commands_reach_a_replay_source() -> None:
 
     with_client(DashServer(source), body)
     assert source.calls == [("pause", None), ("seek", 40), ("speed", 2.0), ("resume", None)]
+
+
+def test_a_seek_sends_every_viewer_the_recordings_rows_up_to_where_it_landed() -> None:
+    source = ReplaySource()
+    server = DashServer(source)
+
+    async def body(client: TestClient[Any, Any]) -> None:
+        async with client.ws_connect("/ws") as ws, client.ws_connect("/ws") as other:
+            for w in (ws, other):
+                assert (await receive(w))["type"] == "hello"
+            await ws.send_str(json.dumps({"type": "replay", "op": "seek", "value": 40}))
+            for w in (ws, other):
+                msg = await receive(w)
+                assert msg["type"] == "history"
+                assert [r["t"] for r in msg["history"]] == list(range(10, 41))
+            assert [r["t"] for r in server.history] == list(range(10, 41))
+            await ws.send_str(json.dumps({"type": "replay", "op": "seek", "value": 5}))  # refused: no rows
+            assert (await receive(ws))["type"] == "reply"
+
+    with_client(server, body)
+
+
+def test_metric_rows_go_back_with_the_ticks_and_a_frame_offered_again_is_one_row() -> None:
+    rows: deque[dict[str, Any]] = deque()
+    for t in (0, 1, 2, 3, 4, 2, 3, 3):
+        add_row(rows, history_row(frame(t)))
+    assert [r["t"] for r in rows] == [0, 1, 2, 3]
+    add_row(rows, history_row(dataclasses.replace(frame(3), wall=5.0)))  # tick 3 of a restarted world
+    assert [(r["t"], r["wall"]) for r in rows] == [(0, 1000.0), (1, 1001.0), (2, 1002.0), (3, 5.0)]
 
 
 def test_max_rate_must_be_positive() -> None:

@@ -258,6 +258,19 @@ def test_seek_after_a_world_restart_goes_to_the_first_pass() -> None:
     assert src.position == 8 and (src.first_tick, src.last_tick) == (0, 7)
 
 
+def test_history_is_what_a_viewer_playing_from_the_start_saw_up_to_the_position() -> None:
+    fs = frames(8)
+    order = [0, 1, 2, 3, 4, 5, 4, 5, 6, 7]  # ticks 4 and 5 again after a world restart
+    src = ReplaySource([Timed(q * S, fs[t].frame) for q, t in enumerate(order)], rate=None, hold=False)
+    assert [f.t for f in src.history()] == [0]
+    src.seek(3)
+    assert [f.t for f in src.history()] == [0, 1, 2, 3]
+    src.seek(7)  # the second pass replaces the first's ticks 4 and 5
+    history = src.history()
+    assert [f.t for f in history] == list(range(8))
+    assert history[4] is fs[4].frame and [f.wall for f in history] == [fs[t].frame.wall for t in range(8)]
+
+
 @pytest.mark.parametrize(
     ("t", "match"),
     [(2, "tick 2 is outside the recording: it holds ticks 3 to 9"), (10, "tick 10 is outside"),
@@ -341,7 +354,9 @@ def test_a_replay_plays_into_the_dashboard(recording: Path) -> None:
     hello, got, after = asyncio.run(view())
     assert after[0] == {"type": "reply", "ok": False,
                         "text": "tick 12 is outside the recording: it holds ticks 0 to 9"}  # fmt: skip
-    assert [f["t"] for f in after[1:]] == [4]
+    # The seek sends the recording's rows up to where it landed, then its frame.
+    assert after[1]["type"] == "history" and [r["t"] for r in after[1]["history"]] == [0, 1, 2, 3, 4]
+    assert [f["t"] for f in after[2:]] == [4]
     assert hello["replay"] == {"length": 10, "first": 0, "last": 9}
     assert hello["k"] == P.k and hello["controls"] is False
     assert got[-1]["xi"] == tick(9).covered_sum / 10 and got[-1]["late"] == 1

@@ -18,7 +18,14 @@ elsewhere) opens ``/ws`` and receives JSON messages:
   the newest one read; the frames it did not get are dropped, but their
   events ride along in the next one it gets, so none is lost;
 * ``{"type": "reply", "ok", "text"}``: the answer to a fault button, or
-  why a replay command was refused.
+  why a replay command was refused;
+* ``{"type": "history", "history"}``: after a replay's seek, to every
+  viewer, the metric rows from the recording's start to where it landed,
+  which replace the page's (its plots show the recording up to that tick).
+
+The metric rows keep one per tick in the order of ticks: a frame whose tick
+is not past the last row's (a world restarted from its checkpoint, or a
+seek back) first removes the rows from its tick on.
 
 and sends ``{"type": "select", "ids": [...]}`` (the agents it shows the
 detail of; the source reads the union over viewers), ``{"type": "fault",
@@ -60,6 +67,16 @@ FaultAction = Callable[[str, int], str]
 def history_row(f: Frame) -> dict[str, Any]:
     return {"t": f.t, "wall": f.wall, "xi": f.xi, "theta": f.theta, "alive": f.alive,
             "duration_ms": f.duration_ms, "late": f.late}  # fmt: skip
+
+
+def add_row(history: deque[dict[str, Any]], row: dict[str, Any]) -> None:
+    """Append a frame's metric row, after removing the rows it goes back over
+    (the same frame offered again, after a seek, is not added twice)."""
+    if history and history[-1]["t"] == row["t"] and history[-1]["wall"] == row["wall"]:
+        return
+    while history and history[-1]["t"] >= row["t"]:
+        history.pop()
+    history.append(row)
 
 
 class Viewer:
@@ -119,7 +136,7 @@ class DashServer:
         async for f in self.source.frames():
             self.frames_read += 1
             self.latest = f
-            self.history.append(history_row(f))
+            add_row(self.history, history_row(f))
             self.events.extend(f.events)
             for v in self.viewers:
                 v.offer(f)
@@ -193,6 +210,20 @@ class DashServer:
             refused = self.replay(msg.get("op"), msg.get("value"))
             if refused is not None:
                 await viewer.ws.send_str(json.dumps({"type": "reply", "ok": False, "text": refused}))
+            elif msg.get("op") == "seek":
+                await self._rewrite_history()
+
+    async def _rewrite_history(self) -> None:
+        """After a seek: the rows of the recording up to where it landed, here and on every page."""
+        frames: Callable[[], list[Frame]] | None = getattr(self.source, "history", None)
+        if frames is None:
+            return
+        self.history = deque((history_row(f) for f in frames()), maxlen=HISTORY)
+        text = json.dumps({"type": "history", "history": list(self.history)})
+        for v in list(self.viewers):
+            v.pending = None  # a frame from before the seek would put its tick back on the plots
+            with contextlib.suppress(ConnectionError):
+                await v.ws.send_str(text)
 
     async def apply_fault(self, action: Any, agent: Any) -> tuple[bool, str]:
         if not self.controls or self.fault is None:

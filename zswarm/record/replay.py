@@ -117,6 +117,19 @@ class ReplaySource:
         self._at_ns = self._ns[self._pos]
         self._shown = False
 
+    def history(self) -> list[Frame]:
+        """The frames a viewer playing from the start would have seen by now:
+        up to and including the frame at the position, from the last place
+        before it where the ticks go back (a world restarted from its
+        checkpoint) on, without the ones that restart repeated."""
+        shown: list[Frame] = []
+        for timed in self._frames[: self._pos + 1]:
+            f = timed.frame
+            while shown and shown[-1].t >= f.t:
+                shown.pop()
+            shown.append(f)
+        return shown
+
     def _take(self, upto: int) -> Frame:
         """Frames [pos, upto] as one: the last, with the events of all."""
         chunk = self._frames[self._pos : upto + 1]

@@ -68,6 +68,9 @@ function onMessage(msg) {
     if (dash.selected !== null) send({ type: "select", ids: [dash.selected] });
   } else if (msg.type === "frame") {
     onFrame(msg.frame);
+  } else if (msg.type === "history") {  // a replay's seek: the recording up to where it landed
+    dash.history = msg.history.slice(-HISTORY_MAX);
+    if (dash.frame !== null) render();
   } else if (msg.type === "reply") {
     $(dash.replay ? "replay-reply" : "fault-reply").textContent = (msg.ok ? "" : "refused: ") + msg.text;
   }
@@ -77,9 +80,10 @@ function onFrame(f) {
   dash.frame = f;
   dash.framesReceived += 1;
   const last = dash.history[dash.history.length - 1];
-  if (last && f.t < last.t) dash.history = [];  // a restarted world or a seek back
   const again = last && last.t === f.t && last.wall === f.wall;  // the newest frame, sent after the hello
   if (!again) {
+    // A restarted world (from its checkpoint) or a seek back: the rows from its tick on go.
+    while (dash.history.length && dash.history[dash.history.length - 1].t >= f.t) dash.history.pop();
     dash.history.push({ t: f.t, wall: f.wall, xi: f.xi, theta: f.theta, alive: f.alive,
                         duration_ms: f.duration_ms, late: f.late });
   }
