@@ -19,7 +19,7 @@ from zswarm.net import wire
 from zswarm.net.memory_swarm import MemorySwarm
 from zswarm.params import Params
 from zswarm.security import attest, certs
-from zswarm.security.plausible import Plausibility
+from zswarm.security.plausible import HISTORY, Plausibility
 from zswarm.sim import engine
 
 NONE3 = (0.0, 0.0, wire.NONE_STAMP)
@@ -245,3 +245,15 @@ def test_the_secure_folder_holds_what_each_process_needs_private_files_private(t
     assert "agent1.pem" in text and "enable_mtls" in text and "agent0" not in text
     with pytest.raises(ValueError, match="host"):
         certs.make_secure_dir(tmp_path / "t", "lab", 2, hosts=["bad host/"])
+
+
+def test_plausibility_keeps_a_senders_newest_poses_only() -> None:
+    p = Params.from_dict({"n_agents": 3, "k": 2, "arena": 8.0, "seed": 5, "steps": 10})
+    check = Plausibility(p)
+    for t in range(HISTORY + 10):
+        check.check(wire.State(t, 1, (1.0, 1.0), 2.0, False, NONE3, NONE3))
+    assert list(check.poses[1]) == list(range(10, HISTORY + 10))
+    # A sighting older than the poses kept is not judged: nothing to judge it by.
+    check.check(wire.State(HISTORY + 10, 1, (1.0, 1.0), 2.0, True, (7.0, 7.0, 5), (7.0, 7.0, 5)))
+    with pytest.raises(wire.WireError, match="sighting"):  # one within them is
+        check.check(wire.State(HISTORY + 11, 1, (1.0, 1.0), 2.0, True, (7.0, 7.0, 12), (7.0, 7.0, 12)))

@@ -65,7 +65,8 @@ class Plausibility:
             poses[t] = st.x
             self.newest[i] = t
             if len(poses) > HISTORY:
-                del poses[min(poses)]
+                # Poses go in only at a newer tick, so the first key is the oldest.
+                del poses[next(iter(poses))]
 
     def _sighted(self, st: State, memory: tuple[float, float, int], poses: dict[int, Point]) -> None:
         p0, p1, s = memory
