@@ -5,7 +5,10 @@ numpy is most of what an agent's memory would be beyond the interpreter and
 Zenoh (docs/scaling.md, "Memory"), and an agent's tick needs none of it
 (`zswarm.core.one_agent` steps its row in plain floats). The others in
 `NOT_LOADED` are each needed only when asked for: a --plan, a --body, a
-misspelt parameter, a `zswarm doctor` query. Each check runs in a fresh
+misspelt parameter, a `zswarm doctor` query, or another process (the wire's
+modules of the world's records and of events). And whatever an agent does
+load, it loads at start-up: a module first imported while it ticks would be
+compiled after it released start-up's memory. Each check runs in a fresh
 interpreter, so a module that the test process already imported cannot hide
 an import.
 """
@@ -30,6 +33,8 @@ NOT_LOADED = (
     "platform",  # the Python version, in the Info
     "socket",  # the host name, in the Info (the transport takes two constants from _socket)
     "difflib",  # the name a misspelt parameter suggests
+    "zswarm.net.wire.world",  # the world's Roster, Tick and history (the world, hub, monitor)
+    "zswarm.net.wire.events",  # Events (the world, monitor, `zswarm up`, faults)
 )
 
 # Prints which of them are loaded (`sys.modules`, submodules counted).
@@ -57,11 +62,14 @@ with tempfile.TemporaryDirectory() as tmp:
     agent_node.configure(parser)
     args = parser.parse_args(["--id", "2", "--hub", "--config", str(config)])
     params = params_from_args(args)
+# What start-up loaded: a module first loaded while the agent runs would
+# be compiled after release_startup_memory, its garbage left resident.
+STARTED = set(sys.modules)
 keys = wire.Keys("s")
-logic = AgentLogic(2, params, keys, 0.0, use_hub=True)
+logic = AgentLogic(2, params, keys, 0.0, use_hub=True, stats_period=0.5)
 logic.on_hub(keys.hub_alive, True, 0.0)
 none3 = (0.0, 0.0, wire.NONE_STAMP)
-cmds = 0
+cmds = stats = 0
 for t in range(5):
     lockstep = t < 3
     if not lockstep:
@@ -75,8 +83,14 @@ for t in range(5):
     else:
         for st in others:
             out += logic.on_state(keys.state(st.id), st.encode(), float(t))
+    out += logic.on_time(float(t) + 0.6)
     cmds += sum(isinstance(m, wire.Cmd) for _, m in out)
+    stats += sum(isinstance(m, wire.Stats) for _, m in out)
+    for _, m in out:
+        m.encode()
 assert cmds == 5, f"{cmds} commands in 5 ticks"
+assert stats >= 4, f"{stats} counter reports in 5 s"
+assert sorted(set(sys.modules) - STARTED) == [], sorted(set(sys.modules) - STARTED)
 """
 
 
@@ -121,6 +135,7 @@ def test_the_check_sees_them_when_they_are_loaded() -> None:
         "from zswarm.net import wire\n"
         "args = argparse.Namespace(id=0, body='holonomic', body_config=None, stale_s=1.0, geofence=0.0)\n"
         "make_pilot(args, zswarm.params.Params(n_agents=3, k=2), wire.Keys('s'), 0.0)\n"
+        "wire.Tick, wire.Event\n"
     )
     loaded = ast.literal_eval(run_fresh(code + LOADED))
     assert {n for n in NOT_LOADED if any(m == n or m.startswith(n + ".") for m in loaded)} == set(NOT_LOADED)
