@@ -16,6 +16,7 @@ an import.
 from __future__ import annotations
 
 import ast
+import gc
 import os
 import subprocess
 import sys
@@ -139,3 +140,27 @@ def test_the_check_sees_them_when_they_are_loaded() -> None:
     )
     loaded = ast.literal_eval(run_fresh(code + LOADED))
     assert {n for n in NOT_LOADED if any(m == n or m.startswith(n + ".") for m in loaded)} == set(NOT_LOADED)
+
+
+def test_an_agent_collects_its_garbage_at_most_once_a_period() -> None:
+    # A full collection (generation 2) also empties the free lists (COLLECT_PERIOD says why).
+    from zswarm.net.agent_node import Collector
+
+    now = [100.0]
+    collect = Collector(lambda: now[0], period=0.1)
+
+    def full_collections() -> int:
+        return int(gc.get_stats()[2]["collections"])
+
+    before = full_collections()
+    collect()  # not due yet: a period after it was made
+    assert full_collections() == before
+    now[0] += 0.1
+    collect()
+    assert full_collections() == before + 1
+    now[0] += 0.05
+    collect()
+    assert full_collections() == before + 1
+    now[0] += 0.05
+    collect()
+    assert full_collections() == before + 2

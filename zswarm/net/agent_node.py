@@ -49,6 +49,16 @@ HUB_GRACE = 5.0
 # the stats period (1 s by default) the look falls on the counter report's
 # wake-up.
 AGENT_POLL = 1.0
+# How often (at most) the agent's main thread runs a full garbage collection.
+# Besides cycles, a full collection empties the interpreter's free lists,
+# where CPython 3.11 keeps every freed tuple of exactly 20 items (up to 2000:
+# 0.4 MiB) and never hands one out again; an agent of a 20-agent swarm frees
+# a few every tick (a roster, a bundle's columns), hundreds a second in
+# lockstep, and what they fill between two collections stays resident.
+# After gc.freeze at start-up (release_startup_memory) a collection walks
+# only what was made since: about 10 microseconds, not the 3 ms of every
+# module's objects.
+COLLECT_PERIOD = 0.1
 
 
 def configure(parser: argparse.ArgumentParser) -> None:
@@ -173,6 +183,20 @@ def memory() -> str:
     return f"resident memory {now:.1f} MiB (peak {peak:.1f} MiB)"
 
 
+class Collector:
+    """A full garbage collection at most every `period` seconds (COLLECT_PERIOD says why)."""
+
+    def __init__(self, clock: Clock, period: float = COLLECT_PERIOD) -> None:
+        self.clock, self.period = clock, period
+        self.due = clock() + period
+
+    def __call__(self) -> None:
+        now = self.clock()
+        if now >= self.due:
+            gc.collect()
+            self.due = now + self.period
+
+
 def release_startup_memory() -> bool:
     """Give back to the system the memory start-up freed; False where there
     is no `malloc_trim` to do it (not glibc).
@@ -180,9 +204,12 @@ def release_startup_memory() -> bool:
     Importing compiles the modules (from source, where there is no bytecode
     cache) and parsing builds parsers and a config; what they freed stays
     in glibc's heap, counted in the resident set, unless it is trimmed
-    (docs/scaling.md, "Memory"). Run once, before the session opens.
+    (docs/scaling.md, "Memory"). What start-up made and kept is frozen
+    (`gc.freeze`): no later collection walks it. Run once, before the
+    session opens.
     """
     gc.collect()
+    gc.freeze()
     try:
         trim = ctypes.CDLL(None).malloc_trim
     except (OSError, AttributeError):
@@ -216,7 +243,13 @@ def run(args: argparse.Namespace) -> int:
         # closes: the body stops first, however the process ends.
         shell.at_end(lambda: stop_body(agent))
         lifecycle.log(name, f"up on swarm {args.swarm!r}, prefix {keys.agent_prefix(args.id)}")
-        agent.reactor.serve(shell.watch.check, agent.maintain, poll=AGENT_POLL)
+        collect = Collector(time.monotonic)
+
+        def after_turn() -> None:
+            agent.maintain()
+            collect()
+
+        agent.reactor.serve(shell.watch.check, after_turn, poll=AGENT_POLL)
         return 0
 
     return lifecycle.run_process(args, name, body)
