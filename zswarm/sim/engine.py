@@ -38,6 +38,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import Any
 
 import numba
 import numpy as np
@@ -374,12 +375,18 @@ def _all_pairs_neighbours(xs, ys, kk, dist2, member, cached, buf, far_bits, cand
         _select_neighbours(dist2, i, kk, _kth_of_candidates(cand_d2, m, kk, buf), nbr, member)
 
 
+# The grid's functions allocate nothing, so they are compiled without numba's
+# runtime (its option _nrt=False): the arrays passed to the calls made per
+# agent then cost no atomic increments and decrements of their reference
+# counts, otherwise about a quarter of the search's time.
+_NO_NRT: dict[str, Any] = {"_nrt": False}
+
 # Agents per cell the grid aims at: small cells fit the searched square
 # closely to the disc of the k nearest, large ones cost fewer cell visits.
 _PER_CELL = 2.0
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, **_NO_NRT)
 def _grid_layout(xs, ys, geo):  # type: ignore[no-untyped-def]
     """Square cells over the agents' bounding box, about _PER_CELL agents each.
 
@@ -411,13 +418,13 @@ def _grid_layout(xs, ys, geo):  # type: ignore[no-untyped-def]
     return int(w / side) + 1, int(h / side) + 1
 
 
-@numba.njit(cache=True, inline="always")
+@numba.njit(cache=True, inline="always", **_NO_NRT)
 def _cell(p, lo, inv_side, cells):  # type: ignore[no-untyped-def]
     # monotone in p, clipped to the grid: what lies beyond it is in an edge cell
     return max(min(int((p - lo) * inv_side), cells - 1), 0)
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, **_NO_NRT)
 def _build_grid(xs, ys, geo, ncx, ncy, home, start, gx, gy, gid):  # type: ignore[no-untyped-def]
     """Counting sort of the agents by cell (row-major), ascending id within a cell."""
     n = xs.shape[0]
@@ -442,7 +449,7 @@ def _build_grid(xs, ys, geo, ncx, ncy, home, start, gx, gy, gid):  # type: ignor
     start[0] = 0
 
 
-@numba.njit(cache=True, inline="always")
+@numba.njit(cache=True, inline="always", **_NO_NRT)
 def _square(px, py, reach, geo, ncx, ncy):  # type: ignore[no-untyped-def]
     # the cells under the square [p - reach, p + reach], as column and row ranges
     x0 = _cell(px - reach, geo[0], geo[3], ncx)
@@ -452,7 +459,7 @@ def _square(px, py, reach, geo, ncx, ncy):  # type: ignore[no-untyped-def]
     return x0, x1, y0, y1
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, **_NO_NRT)
 def _window(i, px, py, hi, geo, ncx, ncy, start, gx, gy, gid, band_d2, band_id):  # type: ignore[no-untyped-def]
     """The other agents within hi of (px, py), from the cells of the square
     [p - hi, p + hi], with their squared distances, into band_*; returns
@@ -465,7 +472,7 @@ def _window(i, px, py, hi, geo, ncx, ncy, start, gx, gy, gid, band_d2, band_id):
     return _scan(i, px, py, hi * hi, x0, x1, y0, y1, ncx, start, gx, gy, gid, band_d2, band_id)
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, **_NO_NRT)
 def _scan(i, px, py, lim2, x0, x1, y0, y1, ncx, start, gx, gy, gid, band_d2, band_id):  # type: ignore[no-untyped-def]
     """The agents but i of the cells x0..x1, y0..y1 whose squared distance
     from (px, py) is at most lim2, with those distances, into band_*;
@@ -506,7 +513,7 @@ def _order_statistic(values, m, want, buf):  # type: ignore[no-untyped-def]
     return _kth_smallest(buf, m, want)
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, **_NO_NRT)
 def _choose(i, kk, nb, band_d2, band_id, buf, sel, tie, nbr):  # type: ignore[no-untyped-def]
     """Agent i's kk nearest into nbr[i, :kk] in ascending id, from nb
     candidates (squared distances and ids in band_*) that hold them all.
@@ -537,7 +544,7 @@ def _choose(i, kk, nb, band_d2, band_id, buf, sel, tie, nbr):  # type: ignore[no
         nbr[i, a] = sel[a]
 
 
-@numba.njit(cache=True, inline="always")
+@numba.njit(cache=True, inline="always", **_NO_NRT)
 def _insertion_sort(a, m):  # type: ignore[no-untyped-def]
     for u in range(1, m):
         j = a[u]
@@ -548,7 +555,7 @@ def _insertion_sort(a, m):  # type: ignore[no-untyped-def]
         a[b + 1] = j
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, **_NO_NRT)
 def _grid_update(  # type: ignore[no-untyped-def]
     i, xs, ys, kk, geo, ncx, ncy, start, gx, gy, gid, band_d2, band_id, buf, sel, tie, mark, nbr, count_first,
 ):  # fmt: skip
@@ -622,7 +629,7 @@ def _kth_of_candidates(cand_d2, m, kk, buf):  # type: ignore[no-untyped-def]
     return _order_statistic(cand_d2, m, kk - 1, buf)
 
 
-@numba.njit(cache=True, inline="always")
+@numba.njit(cache=True, inline="always", **_NO_NRT)
 def _update_set(i, kk, m, cand_d2, cand_id, buf, sel, tie, mark, nbr):  # type: ignore[no-untyped-def]
     """Agent i's new set from m > kk candidates that hold its kk nearest,
     where mark[j] says j was in last step's set nbr[i, :kk] (cleared here).
@@ -674,7 +681,7 @@ def _update_set(i, kk, m, cand_d2, cand_id, buf, sel, tie, mark, nbr):  # type: 
         nbr[i, a] = sel[a]
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, **_NO_NRT)
 def _grid_fresh(  # type: ignore[no-untyped-def]
     i, xs, ys, kk, geo, ncx, ncy, start, gx, gy, gid, reach0, band_d2, band_id, buf, sel, tie, nbr,
 ):  # fmt: skip
@@ -690,7 +697,7 @@ def _grid_fresh(  # type: ignore[no-untyped-def]
     _choose(i, kk, nb, band_d2, band_id, buf, sel, tie, nbr)
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, **_NO_NRT)
 def _grid_neighbours(  # type: ignore[no-untyped-def]
     xs, ys, kk, geo, home, start, gx, gy, gid, known, stood, band_d2, band_id, buf, sel, tie, mark, nbr,
 ):  # fmt: skip
