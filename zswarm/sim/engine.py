@@ -681,6 +681,13 @@ def _update_set(i, kk, m, cand_d2, cand_id, buf, sel, tie, mark, nbr):  # type: 
         nbr[i, a] = sel[a]
 
 
+# The fresh search's first square reaches a little beyond the k-th distance
+# the density predicts, so that most agents need no second; each retry
+# widens it only a little, so that the candidates stay few.
+_FRESH_START = 1.15
+_FRESH_GROW = 1.25
+
+
 @numba.njit(cache=True, **_NO_NRT)
 def _grid_fresh(  # type: ignore[no-untyped-def]
     i, xs, ys, kk, geo, ncx, ncy, start, gx, gy, gid, reach0, band_d2, band_id, buf, sel, tie, nbr,
@@ -693,7 +700,7 @@ def _grid_fresh(  # type: ignore[no-untyped-def]
         nb = _window(i, xs[i], ys[i], hi, geo, ncx, ncy, start, gx, gy, gid, band_d2, band_id)
         if nb >= kk:
             break
-        hi *= 2.0
+        hi *= _FRESH_GROW
     _choose(i, kk, nb, band_d2, band_id, buf, sel, tie, nbr)
 
 
@@ -711,8 +718,8 @@ def _grid_neighbours(  # type: ignore[no-untyped-def]
         return
     ncx, ncy = _grid_layout(xs, ys, geo)
     _build_grid(xs, ys, geo, ncx, ncy, home, start, gx, gy, gid)
-    # the k-th distance if the agents were spread evenly over their box
-    reach0 = geo[2] * math.sqrt(kk / (math.pi * _PER_CELL))
+    # a little beyond the k-th distance if the agents were spread evenly over their box
+    reach0 = _FRESH_START * geo[2] * math.sqrt(kk / (math.pi * _PER_CELL))
     for i in range(n):
         if known[i]:
             stood[i] = _grid_update(i, xs, ys, kk, geo, ncx, ncy, start, gx, gy, gid, band_d2, band_id, buf,
