@@ -378,7 +378,7 @@ def _all_pairs_neighbours(xs, ys, kk, dist2, member, cached, buf, far_bits, cand
 # The grid's functions allocate nothing, so they are compiled without numba's
 # runtime (its option _nrt=False): the arrays passed to the calls made per
 # agent then cost no atomic increments and decrements of their reference
-# counts, otherwise about a quarter of the search's time.
+# counts, which took much of the time of those short calls.
 _NO_NRT: dict[str, Any] = {"_nrt": False}
 
 # Agents per cell the grid aims at: small cells fit the searched square
@@ -693,8 +693,9 @@ def _grid_fresh(  # type: ignore[no-untyped-def]
     i, xs, ys, kk, geo, ncx, ncy, start, gx, gy, gid, reach0, band_d2, band_id, buf, sel, tie, nbr,
 ):  # fmt: skip
     """Agent i's kk nearest with no last step to start from: the square
-    searched grows from the density's estimate until it holds kk agents
-    within its half-width, which then include the kk nearest."""
+    searched grows from reach0 (a little beyond the density's estimate)
+    until it holds kk agents within its half-width, which then include the
+    kk nearest."""
     hi = reach0
     while True:
         nb = _window(i, xs[i], ys[i], hi, geo, ncx, ncy, start, gx, gy, gid, band_d2, band_id)
