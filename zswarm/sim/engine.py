@@ -384,14 +384,19 @@ _NO_NRT: dict[str, Any] = {"_nrt": False}
 # Agents per cell the grid aims at: small cells fit the searched square
 # closely to the disc of the k nearest, large ones cost fewer cell visits.
 _PER_CELL = 2.0
+# Height over width of a cell: a square is searched row by row, each row a
+# contiguous run of the cell-sorted agents, and a row costs more to start
+# than an agent to test, so fewer, longer rows are quicker.
+_TALL = 8.0
 
 
 @numba.njit(cache=True, **_NO_NRT)
 def _grid_layout(xs, ys, geo):  # type: ignore[no-untyped-def]
-    """Square cells over the agents' bounding box, about _PER_CELL agents each.
+    """Cells over the agents' bounding box, about _PER_CELL agents each,
+    _TALL times as high as wide.
 
-    Writes (lowest x, lowest y, side, 1 / side, rounding margin) into geo and
-    returns the cell counts across x and y, at most 4 N + 4 cells in all.
+    Writes (lowest x, lowest y, 1 / width, 1 / height, rounding margin) into
+    geo and returns the cell counts across x and y, at most 4 N + 4 cells in all.
     """
     n = xs.shape[0]
     lox = hix = xs[0]
@@ -406,16 +411,19 @@ def _grid_layout(xs, ys, geo):  # type: ignore[no-untyped-def]
     side = max(math.sqrt(w * h * _PER_CELL / n), max(w, h) * _PER_CELL / n)
     if not side > 0.0:  # every agent on one point
         side = 1.0
-    while (w / side + 1.0) * (h / side + 1.0) > 4.0 * n + 4.0:
-        side *= 2.0
+    sx = side / math.sqrt(_TALL)  # the same area, taller than wide
+    sy = side * math.sqrt(_TALL)
+    while (w / sx + 1.0) * (h / sy + 1.0) > 4.0 * n + 4.0:
+        sx *= 2.0
+        sy *= 2.0
     geo[0] = lox
     geo[1] = loy
-    geo[2] = side
-    geo[3] = 1.0 / side
+    geo[2] = 1.0 / sx
+    geo[3] = 1.0 / sy
     # Cell indices and cell edges are rounded; an agent is never further than
     # this outside the cell it is filed in (far more than the rounding).
-    geo[4] = 1e-9 * (abs(lox) + abs(loy) + w + h + side)
-    return int(w / side) + 1, int(h / side) + 1
+    geo[4] = 1e-9 * (abs(lox) + abs(loy) + w + h + sx + sy)
+    return int(w / sx) + 1, int(h / sy) + 1
 
 
 @numba.njit(cache=True, inline="always", **_NO_NRT)
@@ -432,7 +440,7 @@ def _build_grid(xs, ys, geo, ncx, ncy, home, start, gx, gy, gid):  # type: ignor
     for c in range(ncell + 1):
         start[c] = 0
     for i in range(n):
-        c = _cell(ys[i], geo[1], geo[3], ncy) * ncx + _cell(xs[i], geo[0], geo[3], ncx)
+        c = _cell(ys[i], geo[1], geo[3], ncy) * ncx + _cell(xs[i], geo[0], geo[2], ncx)
         home[i] = c
         start[c + 1] += 1
     for c in range(ncell):
@@ -452,8 +460,8 @@ def _build_grid(xs, ys, geo, ncx, ncy, home, start, gx, gy, gid):  # type: ignor
 @numba.njit(cache=True, inline="always", **_NO_NRT)
 def _square(px, py, reach, geo, ncx, ncy):  # type: ignore[no-untyped-def]
     # the cells under the square [p - reach, p + reach], as column and row ranges
-    x0 = _cell(px - reach, geo[0], geo[3], ncx)
-    x1 = _cell(px + reach, geo[0], geo[3], ncx)
+    x0 = _cell(px - reach, geo[0], geo[2], ncx)
+    x1 = _cell(px + reach, geo[0], geo[2], ncx)
     y0 = _cell(py - reach, geo[1], geo[3], ncy)
     y1 = _cell(py + reach, geo[1], geo[3], ncy)
     return x0, x1, y0, y1
@@ -720,7 +728,7 @@ def _grid_neighbours(  # type: ignore[no-untyped-def]
     ncx, ncy = _grid_layout(xs, ys, geo)
     _build_grid(xs, ys, geo, ncx, ncy, home, start, gx, gy, gid)
     # a little beyond the k-th distance if the agents were spread evenly over their box
-    reach0 = _FRESH_START * geo[2] * math.sqrt(kk / (math.pi * _PER_CELL))
+    reach0 = _FRESH_START * math.sqrt(kk / (math.pi * _PER_CELL * geo[2] * geo[3]))
     for i in range(n):
         if known[i]:
             stood[i] = _grid_update(i, xs, ys, kk, geo, ncx, ncy, start, gx, gy, gid, band_d2, band_id, buf,
