@@ -12,9 +12,9 @@ differs is only how the work is organised:
   - all pairs: all N^2 squared distances; last step's set of an agent is
     kept if all its members are still nearer than every other agent (agents
     move little, so this mostly holds);
-  - grid (cell lists): the agents sorted into square cells each step; an
-    agent's candidates are those in the cells under the square around it
-    that holds last step's set; memory O(N k);
+  - grid (cell lists): the agents sorted into cells (taller than wide)
+    each step; an agent's candidates are those in the cells under the
+    square around it that holds last step's set; memory O(N k);
   in both, when a set changed, its k-th distance is found among the agents
   no farther than the old set's farthest member (the k nearest are all
   among them, since the old set is): usually the old set and a few
