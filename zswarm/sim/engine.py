@@ -12,9 +12,9 @@ differs is only how the work is organised:
   - all pairs: all N^2 squared distances; last step's set of an agent is
     kept if all its members are still nearer than every other agent (agents
     move little, so this mostly holds);
-  - grid (cell lists): the agents sorted into square cells each step; an
-    agent's candidates are those in the cells under the square around it
-    that holds last step's set; memory O(N k);
+  - grid (cell lists): the agents sorted into cells (taller than wide)
+    each step; an agent's candidates are those in the cells under the
+    square around it that holds last step's set; memory O(N k);
   in both, when a set changed, its k-th distance is found among the agents
   no farther than the old set's farthest member (the k nearest are all
   among them, since the old set is): usually the old set and a few
@@ -38,6 +38,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import Any
 
 import numba
 import numpy as np
@@ -374,17 +375,28 @@ def _all_pairs_neighbours(xs, ys, kk, dist2, member, cached, buf, far_bits, cand
         _select_neighbours(dist2, i, kk, _kth_of_candidates(cand_d2, m, kk, buf), nbr, member)
 
 
+# The grid's functions allocate nothing, so they are compiled without numba's
+# runtime (its option _nrt=False): the arrays passed to the calls made per
+# agent then cost no atomic increments and decrements of their reference
+# counts, which took much of the time of those short calls.
+_NO_NRT: dict[str, Any] = {"_nrt": False}
+
 # Agents per cell the grid aims at: small cells fit the searched square
 # closely to the disc of the k nearest, large ones cost fewer cell visits.
 _PER_CELL = 2.0
+# Height over width of a cell: a square is searched row by row, each row a
+# contiguous run of the cell-sorted agents, and a row costs more to start
+# than an agent to test, so fewer, longer rows are quicker.
+_TALL = 8.0
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, **_NO_NRT)
 def _grid_layout(xs, ys, geo):  # type: ignore[no-untyped-def]
-    """Square cells over the agents' bounding box, about _PER_CELL agents each.
+    """Cells over the agents' bounding box, about _PER_CELL agents each,
+    _TALL times as high as wide.
 
-    Writes (lowest x, lowest y, side, 1 / side, rounding margin) into geo and
-    returns the cell counts across x and y, at most 4 N + 4 cells in all.
+    Writes (lowest x, lowest y, 1 / width, 1 / height, rounding margin) into
+    geo and returns the cell counts across x and y, at most 4 N + 4 cells in all.
     """
     n = xs.shape[0]
     lox = hix = xs[0]
@@ -399,25 +411,28 @@ def _grid_layout(xs, ys, geo):  # type: ignore[no-untyped-def]
     side = max(math.sqrt(w * h * _PER_CELL / n), max(w, h) * _PER_CELL / n)
     if not side > 0.0:  # every agent on one point
         side = 1.0
-    while (w / side + 1.0) * (h / side + 1.0) > 4.0 * n + 4.0:
-        side *= 2.0
+    sx = side / math.sqrt(_TALL)  # the same area, taller than wide
+    sy = side * math.sqrt(_TALL)
+    while (w / sx + 1.0) * (h / sy + 1.0) > 4.0 * n + 4.0:
+        sx *= 2.0
+        sy *= 2.0
     geo[0] = lox
     geo[1] = loy
-    geo[2] = side
-    geo[3] = 1.0 / side
+    geo[2] = 1.0 / sx
+    geo[3] = 1.0 / sy
     # Cell indices and cell edges are rounded; an agent is never further than
     # this outside the cell it is filed in (far more than the rounding).
-    geo[4] = 1e-9 * (abs(lox) + abs(loy) + w + h + side)
-    return int(w / side) + 1, int(h / side) + 1
+    geo[4] = 1e-9 * (abs(lox) + abs(loy) + w + h + sx + sy)
+    return int(w / sx) + 1, int(h / sy) + 1
 
 
-@numba.njit(cache=True, inline="always")
+@numba.njit(cache=True, inline="always", **_NO_NRT)
 def _cell(p, lo, inv_side, cells):  # type: ignore[no-untyped-def]
     # monotone in p, clipped to the grid: what lies beyond it is in an edge cell
     return max(min(int((p - lo) * inv_side), cells - 1), 0)
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, **_NO_NRT)
 def _build_grid(xs, ys, geo, ncx, ncy, home, start, gx, gy, gid):  # type: ignore[no-untyped-def]
     """Counting sort of the agents by cell (row-major), ascending id within a cell."""
     n = xs.shape[0]
@@ -425,7 +440,7 @@ def _build_grid(xs, ys, geo, ncx, ncy, home, start, gx, gy, gid):  # type: ignor
     for c in range(ncell + 1):
         start[c] = 0
     for i in range(n):
-        c = _cell(ys[i], geo[1], geo[3], ncy) * ncx + _cell(xs[i], geo[0], geo[3], ncx)
+        c = _cell(ys[i], geo[1], geo[3], ncy) * ncx + _cell(xs[i], geo[0], geo[2], ncx)
         home[i] = c
         start[c + 1] += 1
     for c in range(ncell):
@@ -442,17 +457,17 @@ def _build_grid(xs, ys, geo, ncx, ncy, home, start, gx, gy, gid):  # type: ignor
     start[0] = 0
 
 
-@numba.njit(cache=True, inline="always")
+@numba.njit(cache=True, inline="always", **_NO_NRT)
 def _square(px, py, reach, geo, ncx, ncy):  # type: ignore[no-untyped-def]
     # the cells under the square [p - reach, p + reach], as column and row ranges
-    x0 = _cell(px - reach, geo[0], geo[3], ncx)
-    x1 = _cell(px + reach, geo[0], geo[3], ncx)
+    x0 = _cell(px - reach, geo[0], geo[2], ncx)
+    x1 = _cell(px + reach, geo[0], geo[2], ncx)
     y0 = _cell(py - reach, geo[1], geo[3], ncy)
     y1 = _cell(py + reach, geo[1], geo[3], ncy)
     return x0, x1, y0, y1
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, **_NO_NRT)
 def _window(i, px, py, hi, geo, ncx, ncy, start, gx, gy, gid, band_d2, band_id):  # type: ignore[no-untyped-def]
     """The other agents within hi of (px, py), from the cells of the square
     [p - hi, p + hi], with their squared distances, into band_*; returns
@@ -465,7 +480,7 @@ def _window(i, px, py, hi, geo, ncx, ncy, start, gx, gy, gid, band_d2, band_id):
     return _scan(i, px, py, hi * hi, x0, x1, y0, y1, ncx, start, gx, gy, gid, band_d2, band_id)
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, **_NO_NRT)
 def _scan(i, px, py, lim2, x0, x1, y0, y1, ncx, start, gx, gy, gid, band_d2, band_id):  # type: ignore[no-untyped-def]
     """The agents but i of the cells x0..x1, y0..y1 whose squared distance
     from (px, py) is at most lim2, with those distances, into band_*;
@@ -506,7 +521,7 @@ def _order_statistic(values, m, want, buf):  # type: ignore[no-untyped-def]
     return _kth_smallest(buf, m, want)
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, **_NO_NRT)
 def _choose(i, kk, nb, band_d2, band_id, buf, sel, tie, nbr):  # type: ignore[no-untyped-def]
     """Agent i's kk nearest into nbr[i, :kk] in ascending id, from nb
     candidates (squared distances and ids in band_*) that hold them all.
@@ -537,7 +552,7 @@ def _choose(i, kk, nb, band_d2, band_id, buf, sel, tie, nbr):  # type: ignore[no
         nbr[i, a] = sel[a]
 
 
-@numba.njit(cache=True, inline="always")
+@numba.njit(cache=True, inline="always", **_NO_NRT)
 def _insertion_sort(a, m):  # type: ignore[no-untyped-def]
     for u in range(1, m):
         j = a[u]
@@ -548,7 +563,7 @@ def _insertion_sort(a, m):  # type: ignore[no-untyped-def]
         a[b + 1] = j
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, **_NO_NRT)
 def _grid_update(  # type: ignore[no-untyped-def]
     i, xs, ys, kk, geo, ncx, ncy, start, gx, gy, gid, band_d2, band_id, buf, sel, tie, mark, nbr, count_first,
 ):  # fmt: skip
@@ -622,7 +637,7 @@ def _kth_of_candidates(cand_d2, m, kk, buf):  # type: ignore[no-untyped-def]
     return _order_statistic(cand_d2, m, kk - 1, buf)
 
 
-@numba.njit(cache=True, inline="always")
+@numba.njit(cache=True, inline="always", **_NO_NRT)
 def _update_set(i, kk, m, cand_d2, cand_id, buf, sel, tie, mark, nbr):  # type: ignore[no-untyped-def]
     """Agent i's new set from m > kk candidates that hold its kk nearest,
     where mark[j] says j was in last step's set nbr[i, :kk] (cleared here).
@@ -674,23 +689,31 @@ def _update_set(i, kk, m, cand_d2, cand_id, buf, sel, tie, mark, nbr):  # type: 
         nbr[i, a] = sel[a]
 
 
-@numba.njit(cache=True)
+# The fresh search's first square reaches a little beyond the k-th distance
+# the density predicts, so that most agents need no second; each retry
+# widens it only a little, so that the candidates stay few.
+_FRESH_START = 1.15
+_FRESH_GROW = 1.25
+
+
+@numba.njit(cache=True, **_NO_NRT)
 def _grid_fresh(  # type: ignore[no-untyped-def]
     i, xs, ys, kk, geo, ncx, ncy, start, gx, gy, gid, reach0, band_d2, band_id, buf, sel, tie, nbr,
 ):  # fmt: skip
     """Agent i's kk nearest with no last step to start from: the square
-    searched grows from the density's estimate until it holds kk agents
-    within its half-width, which then include the kk nearest."""
+    searched grows from reach0 (a little beyond the density's estimate)
+    until it holds kk agents within its half-width, which then include the
+    kk nearest."""
     hi = reach0
     while True:
         nb = _window(i, xs[i], ys[i], hi, geo, ncx, ncy, start, gx, gy, gid, band_d2, band_id)
         if nb >= kk:
             break
-        hi *= 2.0
+        hi *= _FRESH_GROW
     _choose(i, kk, nb, band_d2, band_id, buf, sel, tie, nbr)
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, **_NO_NRT)
 def _grid_neighbours(  # type: ignore[no-untyped-def]
     xs, ys, kk, geo, home, start, gx, gy, gid, known, stood, band_d2, band_id, buf, sel, tie, mark, nbr,
 ):  # fmt: skip
@@ -704,8 +727,8 @@ def _grid_neighbours(  # type: ignore[no-untyped-def]
         return
     ncx, ncy = _grid_layout(xs, ys, geo)
     _build_grid(xs, ys, geo, ncx, ncy, home, start, gx, gy, gid)
-    # the k-th distance if the agents were spread evenly over their box
-    reach0 = geo[2] * math.sqrt(kk / (math.pi * _PER_CELL))
+    # a little beyond the k-th distance if the agents were spread evenly over their box
+    reach0 = _FRESH_START * math.sqrt(kk / (math.pi * _PER_CELL * geo[2] * geo[3]))
     for i in range(n):
         if known[i]:
             stood[i] = _grid_update(i, xs, ys, kk, geo, ncx, ncy, start, gx, gy, gid, band_d2, band_id, buf,
