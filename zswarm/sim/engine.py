@@ -19,9 +19,9 @@ differs is only how the work is organised:
   no farther than the old set's farthest member (the k nearest are all
   among them, since the old set is): usually the old set and a few
   newcomers, so it is the few-th largest of them; all pairs then selects
-  over the row, the grid merges the newcomers into the old set's ascending
-  order, with no full sort; at the start of a run the set is found from
-  scratch;
+  among those candidates, the grid merges the newcomers into the old set's
+  ascending order, with no full sort; at the start of a run the set is
+  found from scratch; with k = N - 1 (all pairs) the sets never change;
   ties at the k-th distance go to the lower ids in both, as in the
   reference's stable sort, and the sets are listed in ascending id;
 * the repulsion terms of all neighbour slots are computed in one loop over
@@ -202,20 +202,23 @@ def _member_extremes(bits, member, i):  # type: ignore[no-untyped-def]
 
 
 @numba.njit(cache=True)
-def _select_neighbours(dist2, i, kk, thr, nbr, member):  # type: ignore[no-untyped-def]
-    """Agent i's kk neighbours given the kk-th distance thr, into nbr[i, :kk].
+def _select_neighbours(i, kk, thr, m, cand_d2, cand_id, nbr, member):  # type: ignore[no-untyped-def]
+    """Agent i's kk neighbours given the kk-th distance thr, into nbr[i, :kk],
+    from m candidates (squared distances and ascending ids in cand_*) that
+    hold them and every member of the old set, so that member[i] needs
+    updating only for them.
 
-    All agents below thr, then those at thr by ascending id while places
+    All candidates below thr, then those at thr by ascending id while places
     are left (the reference's stable sort), listed in ascending id.
     """
-    n = dist2.shape[1]
     below = 0
-    for j in range(n):
-        below += dist2[i, j] < thr
+    for s in range(m):
+        below += cand_d2[s] < thr
     room = kk - below
     count = 0
-    for j in range(n):
-        d = dist2[i, j]
+    for s in range(m):
+        d = cand_d2[s]
+        j = cand_id[s]
         take = d < thr
         if d == thr and room > 0:
             take = True
@@ -335,16 +338,19 @@ def _move_targets(x, y, h, w, w_age, contacts, dash, cov, t, fp, ip, key_wx, key
 
 
 @numba.njit(cache=True)
-def _all_pairs_neighbours(xs, ys, kk, dist2, member, cached, buf, far_bits, cand_d2, nbr):  # type: ignore[no-untyped-def]
+def _all_pairs_neighbours(xs, ys, kk, dist2, member, cached, buf, far_bits, cand_d2, cand_id, nbr):  # type: ignore[no-untyped-def]
     """Step 4 from all N^2 squared distances (self: +inf, so never a neighbour).
 
     Last step's set of an agent is kept if all its members are still nearer
     than every other agent (strictly: a tie is left to the exact selection);
     agents move little, so it mostly is. Otherwise the k nearest are among
     the agents within the old set's farthest member, so the k-th distance
-    is found among those few.
+    is found, and the set chosen, among those few. With k = N - 1 every
+    other agent is a neighbour: once found, the sets never change.
     """
     n = xs.shape[0]
+    if kk == n - 1 and cached[0]:
+        return
     dist_bits = dist2.view(np.int64)
     far_value = far_bits.view(np.float64)
     for i in range(n):
@@ -357,8 +363,11 @@ def _all_pairs_neighbours(xs, ys, kk, dist2, member, cached, buf, far_bits, cand
         dist2[i, i] = np.inf
     for i in range(n):
         if not cached[i]:
+            for j in range(n):
+                cand_d2[j] = dist2[i, j]
+                cand_id[j] = j
             thr = _kth_smallest_of_row(dist2, i, kk, buf)
-            _select_neighbours(dist2, i, kk, thr, nbr, member)
+            _select_neighbours(i, kk, thr, n, cand_d2, cand_id, nbr, member)
             cached[i] = True
             continue
         far_b, near_b = _member_extremes(dist_bits, member, i)
@@ -370,8 +379,9 @@ def _all_pairs_neighbours(xs, ys, kk, dist2, member, cached, buf, far_bits, cand
         for j in range(n):
             d = dist2[i, j]
             cand_d2[m] = d
+            cand_id[m] = j
             m += d <= far
-        _select_neighbours(dist2, i, kk, _kth_of_candidates(cand_d2, m, kk, buf), nbr, member)
+        _select_neighbours(i, kk, _kth_of_candidates(cand_d2, m, kk, buf), m, cand_d2, cand_id, nbr, member)
 
 
 # Agents per cell the grid aims at: small cells fit the searched square
@@ -864,7 +874,7 @@ def _run(  # type: ignore[no-untyped-def]
                              band_d2, band_id, buf, sel, tie, mark, nbr)  # fmt: skip
         else:
             _all_pairs_neighbours(xs, ys, kk, dist2, member, cached,
-                                  buf, far_bits, band_d2, nbr)  # fmt: skip
+                                  buf, far_bits, band_d2, band_id, nbr)  # fmt: skip
         if record_nbr:
             for i in range(n):
                 for q in range(kk):
