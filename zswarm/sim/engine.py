@@ -27,6 +27,9 @@ differs is only how the work is organised:
 * the repulsion terms of all neighbour slots are computed in one loop over
   contiguous arrays that vectorises (the neighbours' coordinates gathered
   first), and summed per agent in ascending id, the reference's order;
+* step 5 keeps the stamps of an agent's slots from its first pass (the
+  newest), so that distances are computed only for the few slots holding
+  the newest;
 * branches on unpredictable data are written as selects (a mispredicted
   branch costs more than computing both sides);
 * nothing is allocated per step, so memory is flat in T.
@@ -748,14 +751,15 @@ def _pair_terms(nbr, xs, ys, kk, d, wx, wy, sx, sy):  # type: ignore[no-untyped-
     e = d + 1
     for first in range(0, n, PAIR_CHUNK):
         last = min(first + PAIR_CHUNK, n)
+        row = 0  # slot offsets by increment: LLVM compiles (i - first) * kk into slower loops
         for i in range(first, last):
-            row = (i - first) * kk
             xi = xs[i]
             yi = ys[i]
             for q in range(kk):
                 j = nbr[i, q]
                 wx[row + q] = xi - xs[j]
                 wy[row + q] = yi - ys[j]
+            row += kk
         for s in range((last - first) * kk):
             a = wx[s]
             b = wy[s]
@@ -767,8 +771,8 @@ def _pair_terms(nbr, xs, ys, kk, d, wx, wy, sx, sy):  # type: ignore[no-untyped-
                 base = base * base
             wx[s] = out * a
             wy[s] = out * b
+        row = 0
         for i in range(first, last):
-            row = (i - first) * kk
             ax = 0.0
             ay = 0.0
             for q in range(kk):
@@ -776,6 +780,40 @@ def _pair_terms(nbr, xs, ys, kk, d, wx, wy, sx, sy):  # type: ignore[no-untyped-
                 ay = ay + wy[row + q]
             sx[i] = ax
             sy[i] = ay
+            row += kk
+
+
+@numba.njit(cache=True)
+def _newest_entries(nbr, xs, ys, kk, valid_t, slot_t, slot_j, best_t, best_j):  # type: ignore[no-untyped-def]
+    """Step 5: per agent i, the newest valid stamp among its neighbours into
+    best_t[i] and, where it is newer than i's own, the nearest neighbour
+    holding it (ties: the lower id) into best_j[i].
+
+    The stamps of i's slots are kept from the first pass, so that the
+    distances are computed only for the few slots that hold the newest.
+    """
+    n = xs.shape[0]
+    for i in range(n):
+        newest = NONE
+        for q in range(kk):
+            stamp = valid_t[nbr[i, q]]
+            slot_t[q] = stamp
+            newest = max(newest, stamp)
+        best_t[i] = newest
+        if newest > valid_t[i]:
+            m = 0
+            for q in range(kk):
+                slot_j[m] = nbr[i, q]
+                m += slot_t[q] == newest
+            near = np.inf
+            for s in range(m):  # in ascending id, as the slots
+                j = slot_j[s]
+                a = xs[i] - xs[j]
+                b = ys[i] - ys[j]
+                dj = a * a + b * b
+                if dj < near:
+                    near = dj
+                    best_j[i] = j
 
 
 @numba.njit(cache=True)
@@ -808,6 +846,8 @@ def _run(  # type: ignore[no-untyped-def]
     sy = np.empty(n)
     best_t = np.empty(n, dtype=np.int64)
     best_j = np.empty(n, dtype=np.int64)
+    slot_t = np.empty(kk, dtype=np.int64)  # step 5's scratch: one agent's slots
+    slot_j = np.empty(kk, dtype=np.int64)
     # all pairs: N x N (none with the grid)
     side = 0 if grid else n
     dist2 = np.empty((side, side))
@@ -888,22 +928,10 @@ def _run(  # type: ignore[no-untyped-def]
             sj = share_t[j]
             valid_t[j] = sj if t <= sj + memory else NONE
             anyone |= valid_t[j] != NONE
-        for i in range(n):
-            newest = NONE
-            if anyone:
-                for q in range(kk):
-                    newest = max(newest, valid_t[nbr[i, q]])
-            best_t[i] = newest
-            if newest > valid_t[i]:
-                near = np.inf
-                for q in range(kk):
-                    j = nbr[i, q]
-                    a = xs[i] - xs[j]
-                    b = ys[i] - ys[j]
-                    dj = a * a + b * b
-                    if valid_t[j] == newest and dj < near:
-                        near = dj
-                        best_j[i] = j
+        if anyone:
+            _newest_entries(nbr, xs, ys, kk, valid_t, slot_t, slot_j, best_t, best_j)
+        else:
+            best_t[:] = NONE
         # 5-8. every agent decides from the snapshot
         for i in range(n):
             xi0 = xs[i]
