@@ -44,6 +44,8 @@ from dataclasses import dataclass
 
 import numba
 import numpy as np
+from numba import types
+from numba.extending import intrinsic
 
 from zswarm.core import rng
 from zswarm.core.agents import R_FLOOR
@@ -186,30 +188,24 @@ def _kth_smallest_of_row(dist2, i, kk, buf):  # type: ignore[no-untyped-def]
 _BIGGEST = np.int64(0x7FFFFFFFFFFFFFFF)
 
 
-@numba.njit(cache=True)
-def _member_extremes(bits, member, i):  # type: ignore[no-untyped-def]
-    """The largest squared distance among agent i's neighbours, and the
-    smallest outside them, as the integers of their bit patterns.
+@intrinsic
+def _bits(typingctx, x):  # type: ignore[no-untyped-def]
+    """The bits of a double read as an int64: non-negative doubles (infinity
+    included) order like them, and integer max/min reductions vectorise
+    where float ones may not."""
 
-    Non-negative doubles (infinity included) order like their bits read as
-    int64, and integer max/min reductions vectorise where float ones may not.
-    """
-    far = np.int64(-1)
-    near = _BIGGEST
-    for j in range(bits.shape[1]):
-        b = bits[i, j]
-        m = member[i, j]
-        far = max(far, b if m else np.int64(-1))
-        near = min(near, _BIGGEST if m else b)
-    return far, near
+    def codegen(context, builder, signature, args):  # type: ignore[no-untyped-def]
+        return builder.bitcast(args[0], context.get_value_type(types.int64))
+
+    return types.int64(types.float64), codegen
 
 
 @numba.njit(cache=True)
 def _select_neighbours(i, kk, thr, m, cand_d2, cand_id, nbr, member):  # type: ignore[no-untyped-def]
     """Agent i's kk neighbours given the kk-th distance thr, into nbr[i, :kk],
     from m candidates (squared distances and ascending ids in cand_*) that
-    hold them and every member of the old set, so that member[i] needs
-    updating only for them.
+    hold them and every member of the old set, so that member[i] (-1 for a
+    member, else 0) needs updating only for them.
 
     All candidates below thr, then those at thr by ascending id while places
     are left (the reference's stable sort), listed in ascending id.
@@ -226,7 +222,7 @@ def _select_neighbours(i, kk, thr, m, cand_d2, cand_id, nbr, member):  # type: i
         if d == thr and room > 0:
             take = True
             room -= 1
-        member[i, j] = take
+        member[i, j] = -np.int64(take)
         nbr[i, count] = j
         count += take
 
@@ -341,7 +337,7 @@ def _move_targets(x, y, h, w, w_age, contacts, dash, cov, t, fp, ip, key_wx, key
 
 
 @numba.njit(cache=True)
-def _all_pairs_neighbours(xs, ys, kk, dist2, member, cached, buf, far_bits, cand_d2, cand_id, nbr):  # type: ignore[no-untyped-def]
+def _all_pairs_neighbours(xs, ys, kk, dist2, member, cached, buf, cand_d2, cand_id, nbr):  # type: ignore[no-untyped-def]
     """Step 4 from all N^2 squared distances (self: +inf, so never a neighbour).
 
     Last step's set of an agent is kept if all its members are still nearer
@@ -350,40 +346,47 @@ def _all_pairs_neighbours(xs, ys, kk, dist2, member, cached, buf, far_bits, cand
     the agents within the old set's farthest member, so the k-th distance
     is found, and the set chosen, among those few. With k = N - 1 every
     other agent is a neighbour: once found, the sets never change.
+
+    member[i, j] is -1 if j is in i's set, else 0, and -1 for j = i (at
+    distance 0, it leaves the largest member distance as it is), so that
+    one pass over a row finds its distances and both extremes with integer
+    ands, ors, max and min on their bits (_bits).
     """
     n = xs.shape[0]
     if kk == n - 1 and cached[0]:
         return
-    dist_bits = dist2.view(np.int64)
-    far_value = far_bits.view(np.float64)
     for i in range(n):
         xi0 = xs[i]
         xi1 = ys[i]
+        far = np.int64(-1)  # the members' largest distance; the others' smallest
+        near = _BIGGEST
         for j in range(n):
             dx = xs[j] - xi0
             dy = ys[j] - xi1
-            dist2[i, j] = dx * dx + dy * dy
+            d = dx * dx + dy * dy
+            dist2[i, j] = d
+            b = _bits(d)
+            m = member[i, j]
+            far = max(far, b & m)
+            near = min(near, b | (m & _BIGGEST))
         dist2[i, i] = np.inf
-    for i in range(n):
         if not cached[i]:
             for j in range(n):
                 cand_d2[j] = dist2[i, j]
                 cand_id[j] = j
             thr = _kth_smallest_of_row(dist2, i, kk, buf)
             _select_neighbours(i, kk, thr, n, cand_d2, cand_id, nbr, member)
+            member[i, i] = -1
             cached[i] = True
             continue
-        far_b, near_b = _member_extremes(dist_bits, member, i)
-        if far_b < near_b:
+        if far < near:
             continue
-        far_bits[0] = far_b
-        far = far_value[0]
         m = 0
         for j in range(n):
             d = dist2[i, j]
             cand_d2[m] = d
             cand_id[m] = j
-            m += d <= far
+            m += _bits(d) <= far
         _select_neighbours(i, kk, _kth_of_candidates(cand_d2, m, kk, buf), m, cand_d2, cand_id, nbr, member)
 
 
@@ -851,9 +854,8 @@ def _run(  # type: ignore[no-untyped-def]
     # all pairs: N x N (none with the grid)
     side = 0 if grid else n
     dist2 = np.empty((side, side))
-    member = np.zeros((side, side), dtype=np.bool_)
+    member = np.zeros((side, side), dtype=np.int64)
     cached = np.zeros(n, dtype=np.bool_)  # agent i's set in nbr is from last step
-    far_bits = np.empty(1, dtype=np.int64)
     # candidates of a changed set, with their squared distances (both searches)
     sel = np.empty(n, dtype=np.int64)
     band_d2 = np.empty(n)
@@ -914,7 +916,7 @@ def _run(  # type: ignore[no-untyped-def]
                              band_d2, band_id, buf, sel, tie, mark, nbr)  # fmt: skip
         else:
             _all_pairs_neighbours(xs, ys, kk, dist2, member, cached,
-                                  buf, far_bits, band_d2, band_id, nbr)  # fmt: skip
+                                  buf, band_d2, band_id, nbr)  # fmt: skip
         if record_nbr:
             for i in range(n):
                 for q in range(kk):
