@@ -228,6 +228,27 @@ def _select_neighbours(i, kk, thr, m, cand_d2, cand_id, nbr, member):  # type: i
 
 
 @numba.njit(cache=True)
+def _drop_farthest(i, m, cand_d2, cand_id, nbr, member):  # type: ignore[no-untyped-def]
+    """_select_neighbours for m = kk + 1 candidates (the usual change: one
+    agent in, one out): all but the farthest, of the farthest tied the
+    highest id (the lowest are kept), found in one pass."""
+    top = np.int64(-1)
+    out = 0
+    for s in range(m):
+        b = _bits(cand_d2[s])
+        later = b >= top  # ties: the later, higher id
+        top = b if later else top
+        out = s if later else out
+    q = 0
+    for s in range(m):
+        j = cand_id[s]
+        keep = s != out
+        member[i, j] = -np.int64(keep)
+        nbr[i, q] = j
+        q += keep
+
+
+@numba.njit(cache=True)
 def _reflect(y, h, m, L):  # type: ignore[no-untyped-def]
     for a in range(2):
         if y[m, a] < 0.0:
@@ -387,7 +408,11 @@ def _all_pairs_neighbours(xs, ys, kk, dist2, member, cached, buf, cand_d2, cand_
             cand_d2[m] = d
             cand_id[m] = j
             m += _bits(d) <= far
-        _select_neighbours(i, kk, _kth_of_candidates(cand_d2, m, kk, buf), m, cand_d2, cand_id, nbr, member)
+        if m == kk + 1:
+            _drop_farthest(i, m, cand_d2, cand_id, nbr, member)
+        else:
+            thr = _kth_of_candidates(cand_d2, m, kk, buf)
+            _select_neighbours(i, kk, thr, m, cand_d2, cand_id, nbr, member)
 
 
 # Agents per cell the grid aims at: small cells fit the searched square
