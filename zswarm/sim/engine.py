@@ -11,7 +11,8 @@ differs is only how the work is organised:
   (tests/parity/test_neighbours.py), "auto" taking the grid from GRID_FROM_N agents:
   - all pairs: all N^2 squared distances; last step's set of an agent is
     kept if all its members are still nearer than every other agent (agents
-    move little, so this mostly holds);
+    move little, so this mostly holds), checked in the same pass over the
+    row as its distances;
   - grid (cell lists): the agents sorted into square cells each step; an
     agent's candidates are those in the cells under the square around it
     that holds last step's set; memory O(N k);
@@ -19,9 +20,10 @@ differs is only how the work is organised:
   no farther than the old set's farthest member (the k nearest are all
   among them, since the old set is): usually the old set and a few
   newcomers, so it is the few-th largest of them; all pairs then selects
-  among those candidates, the grid merges the newcomers into the old set's
-  ascending order, with no full sort; at the start of a run the set is
-  found from scratch; with k = N - 1 (all pairs) the sets never change;
+  among those candidates (with one newcomer, it drops the farthest), the
+  grid merges the newcomers into the old set's ascending order, with no
+  full sort; at the start of a run the set is found from scratch; with
+  k = N - 1 (all pairs) the sets never change;
   ties at the k-th distance go to the lower ids in both, as in the
   reference's stable sort, and the sets are listed in ascending id;
 * the repulsion terms of all neighbour slots are computed in one loop over
