@@ -20,7 +20,8 @@ differs is only how the work is organised:
   no farther than the old set's farthest member (the k nearest are all
   among them, since the old set is): usually the old set and a few
   newcomers, so it is the few-th largest of them; all pairs then selects
-  among those candidates (with one newcomer, it drops the farthest), the
+  among those candidates (with one newcomer, it drops the farthest; with
+  k = 1 the set is the first agent at the smallest distance), the
   grid merges the newcomers into the old set's ascending order, with no
   full sort; at the start of a run the set is found from scratch; with
   k = N - 1 (all pairs) the sets never change;
@@ -403,6 +404,14 @@ def _all_pairs_neighbours(xs, ys, kk, dist2, member, cached, buf, cand_d2, cand_
             cached[i] = True
             continue
         if far < near:
+            continue
+        if kk == 1:  # the nearest is at near: the first (lowest id) there
+            j = 0
+            while _bits(dist2[i, j]) != near:
+                j += 1
+            member[i, nbr[i, 0]] = 0
+            member[i, j] = -1
+            nbr[i, 0] = j
             continue
         m = 0
         for j in range(n):
