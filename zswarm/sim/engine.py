@@ -225,7 +225,7 @@ def _select_neighbours(i, kk, thr, m, cand_d2, cand_id, nbr, member):  # type: i
         if d == thr and room > 0:
             take = True
             room -= 1
-        member[i, j] = -np.int64(take)
+        member[i, j] = -np.int8(take)
         nbr[i, count] = j
         count += take
 
@@ -371,7 +371,7 @@ def _all_pairs_neighbours(xs, ys, kk, dist2, member, cached, buf, cand_d2, cand_
     is found, and the set chosen, among those few. With k = N - 1 every
     other agent is a neighbour: once found, the sets never change.
 
-    member[i, j] is -1 if j is in i's set, else 0, and -1 for j = i (at
+    member[i, j] (int8) is -1 if j is in i's set, else 0, and -1 for j = i (at
     distance 0, it leaves the largest member distance as it is), so that
     one pass over a row finds its distances and both extremes with integer
     ands, ors, max and min on their bits (_bits).
@@ -390,7 +390,7 @@ def _all_pairs_neighbours(xs, ys, kk, dist2, member, cached, buf, cand_d2, cand_
             d = dx * dx + dy * dy
             dist2[i, j] = d
             b = _bits(d)
-            m = member[i, j]
+            m = np.int64(member[i, j])  # -1 or 0, sign-extended
             far = max(far, b & m)
             near = min(near, b | (m & _BIGGEST))
         dist2[i, i] = np.inf
@@ -890,7 +890,7 @@ def _run(  # type: ignore[no-untyped-def]
     # all pairs: N x N (none with the grid)
     side = 0 if grid else n
     dist2 = np.empty((side, side))
-    member = np.zeros((side, side), dtype=np.int64)
+    member = np.zeros((side, side), dtype=np.int8)
     cached = np.zeros(n, dtype=np.bool_)  # agent i's set in nbr is from last step
     # candidates of a changed set, with their squared distances (both searches)
     sel = np.empty(n, dtype=np.int64)
