@@ -11,7 +11,8 @@ differs is only how the work is organised:
   (tests/parity/test_neighbours.py), "auto" taking the grid from GRID_FROM_N agents:
   - all pairs: all N^2 squared distances; last step's set of an agent is
     kept if all its members are still nearer than every other agent (agents
-    move little, so this mostly holds);
+    move little, so this mostly holds), checked in the same pass over the
+    row as its distances;
   - grid (cell lists): the agents sorted into cells (taller than wide)
     each step; an agent's candidates are those in the cells under the
     square around it that holds last step's set; memory O(N k);
@@ -19,14 +20,19 @@ differs is only how the work is organised:
   no farther than the old set's farthest member (the k nearest are all
   among them, since the old set is): usually the old set and a few
   newcomers, so it is the few-th largest of them; all pairs then selects
-  over the row, the grid merges the newcomers into the old set's ascending
-  order, with no full sort; at the start of a run the set is found from
-  scratch;
+  among those candidates (with one newcomer, it drops the farthest; with
+  k = 1 the set is the first agent at the smallest distance), the
+  grid merges the newcomers into the old set's ascending order, with no
+  full sort; at the start of a run the set is found from scratch; with
+  k = N - 1 (all pairs) the sets never change;
   ties at the k-th distance go to the lower ids in both, as in the
   reference's stable sort, and the sets are listed in ascending id;
 * the repulsion terms of all neighbour slots are computed in one loop over
   contiguous arrays that vectorises (the neighbours' coordinates gathered
   first), and summed per agent in ascending id, the reference's order;
+* step 5 keeps the stamps of an agent's slots from its first pass (the
+  newest), so that distances are computed only for the few slots holding
+  the newest;
 * branches on unpredictable data are written as selects (a mispredicted
   branch costs more than computing both sides);
 * nothing is allocated per step, so memory is flat in T.
@@ -42,6 +48,8 @@ from typing import Any
 
 import numba
 import numpy as np
+from numba import types
+from numba.extending import intrinsic
 
 from zswarm.core import rng
 from zswarm.core.agents import R_FLOOR
@@ -184,46 +192,64 @@ def _kth_smallest_of_row(dist2, i, kk, buf):  # type: ignore[no-untyped-def]
 _BIGGEST = np.int64(0x7FFFFFFFFFFFFFFF)
 
 
-@numba.njit(cache=True)
-def _member_extremes(bits, member, i):  # type: ignore[no-untyped-def]
-    """The largest squared distance among agent i's neighbours, and the
-    smallest outside them, as the integers of their bit patterns.
+@intrinsic
+def _bits(typingctx, x):  # type: ignore[no-untyped-def]
+    """The bits of a double read as an int64: non-negative doubles (infinity
+    included) order like them, and integer max/min reductions vectorise
+    where float ones may not."""
 
-    Non-negative doubles (infinity included) order like their bits read as
-    int64, and integer max/min reductions vectorise where float ones may not.
-    """
-    far = np.int64(-1)
-    near = _BIGGEST
-    for j in range(bits.shape[1]):
-        b = bits[i, j]
-        m = member[i, j]
-        far = max(far, b if m else np.int64(-1))
-        near = min(near, _BIGGEST if m else b)
-    return far, near
+    def codegen(context, builder, signature, args):  # type: ignore[no-untyped-def]
+        return builder.bitcast(args[0], context.get_value_type(types.int64))
+
+    return types.int64(types.float64), codegen
 
 
 @numba.njit(cache=True)
-def _select_neighbours(dist2, i, kk, thr, nbr, member):  # type: ignore[no-untyped-def]
-    """Agent i's kk neighbours given the kk-th distance thr, into nbr[i, :kk].
+def _select_neighbours(i, kk, thr, m, cand_d2, cand_id, nbr, member):  # type: ignore[no-untyped-def]
+    """Agent i's kk neighbours given the kk-th distance thr, into nbr[i, :kk],
+    from m candidates (squared distances and ascending ids in cand_*) that
+    hold them and every member of the old set, so that member[i] (-1 for a
+    member, else 0) needs updating only for them.
 
-    All agents below thr, then those at thr by ascending id while places
+    All candidates below thr, then those at thr by ascending id while places
     are left (the reference's stable sort), listed in ascending id.
     """
-    n = dist2.shape[1]
     below = 0
-    for j in range(n):
-        below += dist2[i, j] < thr
+    for s in range(m):
+        below += cand_d2[s] < thr
     room = kk - below
     count = 0
-    for j in range(n):
-        d = dist2[i, j]
+    for s in range(m):
+        d = cand_d2[s]
+        j = cand_id[s]
         take = d < thr
         if d == thr and room > 0:
             take = True
             room -= 1
-        member[i, j] = take
+        member[i, j] = -np.int8(take)
         nbr[i, count] = j
         count += take
+
+
+@numba.njit(cache=True)
+def _drop_farthest(i, m, cand_d2, cand_id, nbr, member):  # type: ignore[no-untyped-def]
+    """_select_neighbours for m = kk + 1 candidates (the usual change: one
+    agent in, one out): all but the farthest, of the farthest tied the
+    highest id (the lowest are kept), found in one pass."""
+    top = np.int64(-1)
+    out = 0
+    for s in range(m):
+        b = _bits(cand_d2[s])
+        later = b >= top  # ties: the later, higher id
+        top = b if later else top
+        out = s if later else out
+    q = 0
+    for s in range(m):
+        j = cand_id[s]
+        keep = s != out
+        member[i, j] = -np.int64(keep)
+        nbr[i, q] = j
+        q += keep
 
 
 @numba.njit(cache=True)
@@ -336,43 +362,69 @@ def _move_targets(x, y, h, w, w_age, contacts, dash, cov, t, fp, ip, key_wx, key
 
 
 @numba.njit(cache=True)
-def _all_pairs_neighbours(xs, ys, kk, dist2, member, cached, buf, far_bits, cand_d2, nbr):  # type: ignore[no-untyped-def]
+def _all_pairs_neighbours(xs, ys, kk, dist2, member, cached, buf, cand_d2, cand_id, nbr):  # type: ignore[no-untyped-def]
     """Step 4 from all N^2 squared distances (self: +inf, so never a neighbour).
 
     Last step's set of an agent is kept if all its members are still nearer
     than every other agent (strictly: a tie is left to the exact selection);
     agents move little, so it mostly is. Otherwise the k nearest are among
     the agents within the old set's farthest member, so the k-th distance
-    is found among those few.
+    is found, and the set chosen, among those few. With k = N - 1 every
+    other agent is a neighbour: once found, the sets never change.
+
+    member[i, j] (int8) is -1 if j is in i's set, else 0, and -1 for j = i (at
+    distance 0, it leaves the largest member distance as it is), so that
+    one pass over a row finds its distances and both extremes with integer
+    ands, ors, max and min on their bits (_bits).
     """
     n = xs.shape[0]
-    dist_bits = dist2.view(np.int64)
-    far_value = far_bits.view(np.float64)
+    if kk == n - 1 and cached[0]:
+        return
     for i in range(n):
         xi0 = xs[i]
         xi1 = ys[i]
+        far = np.int64(-1)  # the members' largest distance; the others' smallest
+        near = _BIGGEST
         for j in range(n):
             dx = xs[j] - xi0
             dy = ys[j] - xi1
-            dist2[i, j] = dx * dx + dy * dy
+            d = dx * dx + dy * dy
+            dist2[i, j] = d
+            b = _bits(d)
+            m = np.int64(member[i, j])  # -1 or 0, sign-extended
+            far = max(far, b & m)
+            near = min(near, b | (m & _BIGGEST))
         dist2[i, i] = np.inf
-    for i in range(n):
         if not cached[i]:
+            for j in range(n):
+                cand_d2[j] = dist2[i, j]
+                cand_id[j] = j
             thr = _kth_smallest_of_row(dist2, i, kk, buf)
-            _select_neighbours(dist2, i, kk, thr, nbr, member)
+            _select_neighbours(i, kk, thr, n, cand_d2, cand_id, nbr, member)
+            member[i, i] = -1
             cached[i] = True
             continue
-        far_b, near_b = _member_extremes(dist_bits, member, i)
-        if far_b < near_b:
+        if far < near:
             continue
-        far_bits[0] = far_b
-        far = far_value[0]
+        if kk == 1:  # the nearest is at near: the first (lowest id) there
+            j = 0
+            while _bits(dist2[i, j]) != near:
+                j += 1
+            member[i, nbr[i, 0]] = 0
+            member[i, j] = -1
+            nbr[i, 0] = j
+            continue
         m = 0
         for j in range(n):
             d = dist2[i, j]
             cand_d2[m] = d
-            m += d <= far
-        _select_neighbours(dist2, i, kk, _kth_of_candidates(cand_d2, m, kk, buf), nbr, member)
+            cand_id[m] = j
+            m += _bits(d) <= far
+        if m == kk + 1:
+            _drop_farthest(i, m, cand_d2, cand_id, nbr, member)
+        else:
+            thr = _kth_of_candidates(cand_d2, m, kk, buf)
+            _select_neighbours(i, kk, thr, m, cand_d2, cand_id, nbr, member)
 
 
 # The grid's functions allocate nothing, so they are compiled without numba's
@@ -761,14 +813,15 @@ def _pair_terms(nbr, xs, ys, kk, d, wx, wy, sx, sy):  # type: ignore[no-untyped-
     e = d + 1
     for first in range(0, n, PAIR_CHUNK):
         last = min(first + PAIR_CHUNK, n)
+        row = 0  # slot offsets by increment: LLVM compiles (i - first) * kk into slower loops
         for i in range(first, last):
-            row = (i - first) * kk
             xi = xs[i]
             yi = ys[i]
             for q in range(kk):
                 j = nbr[i, q]
                 wx[row + q] = xi - xs[j]
                 wy[row + q] = yi - ys[j]
+            row += kk
         for s in range((last - first) * kk):
             a = wx[s]
             b = wy[s]
@@ -780,8 +833,8 @@ def _pair_terms(nbr, xs, ys, kk, d, wx, wy, sx, sy):  # type: ignore[no-untyped-
                 base = base * base
             wx[s] = out * a
             wy[s] = out * b
+        row = 0
         for i in range(first, last):
-            row = (i - first) * kk
             ax = 0.0
             ay = 0.0
             for q in range(kk):
@@ -789,6 +842,40 @@ def _pair_terms(nbr, xs, ys, kk, d, wx, wy, sx, sy):  # type: ignore[no-untyped-
                 ay = ay + wy[row + q]
             sx[i] = ax
             sy[i] = ay
+            row += kk
+
+
+@numba.njit(cache=True)
+def _newest_entries(nbr, xs, ys, kk, valid_t, slot_t, slot_j, best_t, best_j):  # type: ignore[no-untyped-def]
+    """Step 5: per agent i, the newest valid stamp among its neighbours into
+    best_t[i] and, where it is newer than i's own, the nearest neighbour
+    holding it (ties: the lower id) into best_j[i].
+
+    The stamps of i's slots are kept from the first pass, so that the
+    distances are computed only for the few slots that hold the newest.
+    """
+    n = xs.shape[0]
+    for i in range(n):
+        newest = NONE
+        for q in range(kk):
+            stamp = valid_t[nbr[i, q]]
+            slot_t[q] = stamp
+            newest = max(newest, stamp)
+        best_t[i] = newest
+        if newest > valid_t[i]:
+            m = 0
+            for q in range(kk):
+                slot_j[m] = nbr[i, q]
+                m += slot_t[q] == newest
+            near = np.inf
+            for s in range(m):  # in ascending id, as the slots
+                j = slot_j[s]
+                a = xs[i] - xs[j]
+                b = ys[i] - ys[j]
+                dj = a * a + b * b
+                if dj < near:
+                    near = dj
+                    best_j[i] = j
 
 
 @numba.njit(cache=True)
@@ -821,12 +908,13 @@ def _run(  # type: ignore[no-untyped-def]
     sy = np.empty(n)
     best_t = np.empty(n, dtype=np.int64)
     best_j = np.empty(n, dtype=np.int64)
+    slot_t = np.empty(kk, dtype=np.int64)  # step 5's scratch: one agent's slots
+    slot_j = np.empty(kk, dtype=np.int64)
     # all pairs: N x N (none with the grid)
     side = 0 if grid else n
     dist2 = np.empty((side, side))
-    member = np.zeros((side, side), dtype=np.bool_)
+    member = np.zeros((side, side), dtype=np.int8)
     cached = np.zeros(n, dtype=np.bool_)  # agent i's set in nbr is from last step
-    far_bits = np.empty(1, dtype=np.int64)
     # candidates of a changed set, with their squared distances (both searches)
     sel = np.empty(n, dtype=np.int64)
     band_d2 = np.empty(n)
@@ -887,7 +975,7 @@ def _run(  # type: ignore[no-untyped-def]
                              band_d2, band_id, buf, sel, tie, mark, nbr)  # fmt: skip
         else:
             _all_pairs_neighbours(xs, ys, kk, dist2, member, cached,
-                                  buf, far_bits, band_d2, nbr)  # fmt: skip
+                                  buf, band_d2, band_id, nbr)  # fmt: skip
         if record_nbr:
             for i in range(n):
                 for q in range(kk):
@@ -901,22 +989,10 @@ def _run(  # type: ignore[no-untyped-def]
             sj = share_t[j]
             valid_t[j] = sj if t <= sj + memory else NONE
             anyone |= valid_t[j] != NONE
-        for i in range(n):
-            newest = NONE
-            if anyone:
-                for q in range(kk):
-                    newest = max(newest, valid_t[nbr[i, q]])
-            best_t[i] = newest
-            if newest > valid_t[i]:
-                near = np.inf
-                for q in range(kk):
-                    j = nbr[i, q]
-                    a = xs[i] - xs[j]
-                    b = ys[i] - ys[j]
-                    dj = a * a + b * b
-                    if valid_t[j] == newest and dj < near:
-                        near = dj
-                        best_j[i] = j
+        if anyone:
+            _newest_entries(nbr, xs, ys, kk, valid_t, slot_t, slot_j, best_t, best_j)
+        else:
+            best_t[:] = NONE
         # 5-8. every agent decides from the snapshot
         for i in range(n):
             xi0 = xs[i]
