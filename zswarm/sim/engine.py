@@ -563,6 +563,43 @@ def _insertion_sort(a, m):  # type: ignore[no-untyped-def]
         a[b + 1] = j
 
 
+@numba.njit(cache=True, inline="always", **_NO_NRT)
+def _farthest(i, px, py, xs, ys, kk, nbr):  # type: ignore[no-untyped-def]
+    """The largest squared distance from (px, py) of the members nbr[i, :kk],
+    computed as the grid's scans compute it, so the same bits.
+
+    Four running maxima, not one: a maximum is exact in any order, and four
+    independent chains let the loads and comparisons overlap.
+    """
+    f0 = f1 = f2 = f3 = 0.0
+    a = 0
+    while a + 4 <= kk:
+        j0 = nbr[i, a]
+        j1 = nbr[i, a + 1]
+        j2 = nbr[i, a + 2]
+        j3 = nbr[i, a + 3]
+        dx0 = xs[j0] - px
+        dy0 = ys[j0] - py
+        dx1 = xs[j1] - px
+        dy1 = ys[j1] - py
+        dx2 = xs[j2] - px
+        dy2 = ys[j2] - py
+        dx3 = xs[j3] - px
+        dy3 = ys[j3] - py
+        f0 = max(f0, dx0 * dx0 + dy0 * dy0)
+        f1 = max(f1, dx1 * dx1 + dy1 * dy1)
+        f2 = max(f2, dx2 * dx2 + dy2 * dy2)
+        f3 = max(f3, dx3 * dx3 + dy3 * dy3)
+        a += 4
+    while a < kk:
+        j = nbr[i, a]
+        dx = xs[j] - px
+        dy = ys[j] - py
+        f0 = max(f0, dx * dx + dy * dy)
+        a += 1
+    return max(max(f0, f1), max(f2, f3))
+
+
 @numba.njit(cache=True, **_NO_NRT)
 def _grid_update(  # type: ignore[no-untyped-def]
     i, xs, ys, kk, geo, ncx, ncy, start, gx, gy, gid, band_d2, band_id, buf, sel, tie, mark, nbr, count_first,
@@ -581,12 +618,7 @@ def _grid_update(  # type: ignore[no-untyped-def]
     """
     px = xs[i]
     py = ys[i]
-    far = 0.0
-    for a in range(kk):
-        j = nbr[i, a]
-        dx = xs[j] - px  # as in the scan below, so the same bits
-        dy = ys[j] - py
-        far = max(far, dx * dx + dy * dy)
+    far = _farthest(i, px, py, xs, ys, kk, nbr)
     x0, x1, y0, y1 = _square(px, py, math.sqrt(far) + geo[4], geo, ncx, ncy)
     if count_first:
         within = 0  # agent i itself and its old set are among them
