@@ -487,10 +487,15 @@ def _scan(i, px, py, lim2, x0, x1, y0, y1, ncx, start, gx, gy, gid, band_d2, ban
     returns their count."""
     nb = 0
     for row in range(y0, y1 + 1):
-        for s in range(start[row * ncx + x0], start[row * ncx + x1 + 1]):
-            j = gid[s]
-            dx = gx[s] - px
-            dy = gy[s] - py
+        first = start[row * ncx + x0]
+        last = start[row * ncx + x1 + 1]
+        rx = gx[first:last]  # indexed from 0: no wraparound (_grid_update)
+        ry = gy[first:last]
+        rid = gid[first:last]
+        for u in range(last - first):
+            j = rid[u]
+            dx = rx[u] - px
+            dy = ry[u] - py
             d2 = dx * dx + dy * dy
             band_d2[nb] = d2
             band_id[nb] = j
@@ -623,9 +628,15 @@ def _grid_update(  # type: ignore[no-untyped-def]
     if count_first:
         within = 0  # agent i itself and its old set are among them
         for row in range(y0, y1 + 1):
-            for s in range(start[row * ncx + x0], start[row * ncx + x1 + 1]):
-                dx = gx[s] - px
-                dy = gy[s] - py
+            first = start[row * ncx + x0]
+            last = start[row * ncx + x1 + 1]
+            # views indexed from 0: numba then needs no wraparound of a
+            # negative index, and the loop loads contiguously, not by gathers
+            rx = gx[first:last]
+            ry = gy[first:last]
+            for u in range(last - first):
+                dx = rx[u] - px
+                dy = ry[u] - py
                 within += dx * dx + dy * dy <= far
         if within == kk + 1:
             return True
