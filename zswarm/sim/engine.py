@@ -539,10 +539,15 @@ def _scan(i, px, py, lim2, x0, x1, y0, y1, ncx, start, gx, gy, gid, band_d2, ban
     returns their count."""
     nb = 0
     for row in range(y0, y1 + 1):
-        for s in range(start[row * ncx + x0], start[row * ncx + x1 + 1]):
-            j = gid[s]
-            dx = gx[s] - px
-            dy = gy[s] - py
+        first = start[row * ncx + x0]
+        last = start[row * ncx + x1 + 1]
+        rx = gx[first:last]  # indexed from 0: no wraparound (_grid_update)
+        ry = gy[first:last]
+        rid = gid[first:last]
+        for u in range(last - first):
+            j = rid[u]
+            dx = rx[u] - px
+            dy = ry[u] - py
             d2 = dx * dx + dy * dy
             band_d2[nb] = d2
             band_id[nb] = j
@@ -615,6 +620,43 @@ def _insertion_sort(a, m):  # type: ignore[no-untyped-def]
         a[b + 1] = j
 
 
+@numba.njit(cache=True, inline="always", **_NO_NRT)
+def _farthest(i, px, py, xs, ys, kk, nbr):  # type: ignore[no-untyped-def]
+    """The largest squared distance from (px, py) of the members nbr[i, :kk],
+    computed as the grid's scans compute it, so the same bits.
+
+    Four running maxima, not one: a maximum is exact in any order, and four
+    independent chains let the loads and comparisons overlap.
+    """
+    f0 = f1 = f2 = f3 = 0.0
+    a = 0
+    while a + 4 <= kk:
+        j0 = nbr[i, a]
+        j1 = nbr[i, a + 1]
+        j2 = nbr[i, a + 2]
+        j3 = nbr[i, a + 3]
+        dx0 = xs[j0] - px
+        dy0 = ys[j0] - py
+        dx1 = xs[j1] - px
+        dy1 = ys[j1] - py
+        dx2 = xs[j2] - px
+        dy2 = ys[j2] - py
+        dx3 = xs[j3] - px
+        dy3 = ys[j3] - py
+        f0 = max(f0, dx0 * dx0 + dy0 * dy0)
+        f1 = max(f1, dx1 * dx1 + dy1 * dy1)
+        f2 = max(f2, dx2 * dx2 + dy2 * dy2)
+        f3 = max(f3, dx3 * dx3 + dy3 * dy3)
+        a += 4
+    while a < kk:
+        j = nbr[i, a]
+        dx = xs[j] - px
+        dy = ys[j] - py
+        f0 = max(f0, dx * dx + dy * dy)
+        a += 1
+    return max(max(f0, f1), max(f2, f3))
+
+
 @numba.njit(cache=True, **_NO_NRT)
 def _grid_update(  # type: ignore[no-untyped-def]
     i, xs, ys, kk, geo, ncx, ncy, start, gx, gy, gid, band_d2, band_id, buf, sel, tie, mark, nbr, count_first,
@@ -633,19 +675,20 @@ def _grid_update(  # type: ignore[no-untyped-def]
     """
     px = xs[i]
     py = ys[i]
-    far = 0.0
-    for a in range(kk):
-        j = nbr[i, a]
-        dx = xs[j] - px  # as in the scan below, so the same bits
-        dy = ys[j] - py
-        far = max(far, dx * dx + dy * dy)
+    far = _farthest(i, px, py, xs, ys, kk, nbr)
     x0, x1, y0, y1 = _square(px, py, math.sqrt(far) + geo[4], geo, ncx, ncy)
     if count_first:
         within = 0  # agent i itself and its old set are among them
         for row in range(y0, y1 + 1):
-            for s in range(start[row * ncx + x0], start[row * ncx + x1 + 1]):
-                dx = gx[s] - px
-                dy = gy[s] - py
+            first = start[row * ncx + x0]
+            last = start[row * ncx + x1 + 1]
+            # views indexed from 0: numba then needs no wraparound of a
+            # negative index, and the loop loads contiguously, not by gathers
+            rx = gx[first:last]
+            ry = gy[first:last]
+            for u in range(last - first):
+                dx = rx[u] - px
+                dy = ry[u] - py
                 within += dx * dx + dy * dy <= far
         if within == kk + 1:
             return True
