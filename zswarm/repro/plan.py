@@ -12,9 +12,9 @@ docs/reproduction.md). A point that two experiments share gets the larger
 count; replicate r's seed depends only on the point and r, so adding seeds
 keeps the runs already done.
 
-Presets: FULL is the paper's settings (T = 100,000) on a k grid chosen to fit
-about half an hour on two cores; QUICK is the same shape, smaller, for a
-one-to-two-minute check.
+Presets: FULL is the paper's settings (T = 100,000) on a k grid of 15 of the
+49 values (results/paper/REPRODUCTION.md gives its wall time on two cores);
+QUICK is the same shape, smaller, for a one-to-two-minute check.
 """
 
 from __future__ import annotations
@@ -101,7 +101,7 @@ class Grid:
 
 
 # k: dense where the optima sit (k* ~ 5-25 at v_o = 0.2 in the lineage), sparse
-# towards all-to-all; 15 values instead of all 49 keeps the full run ~30 min.
+# towards all-to-all; 15 values instead of all 49 take about a third of the time.
 # Seeds: 3 where the claims' differences are large against the spread over
 # seeds (figures 1-2); more where a decision rests on a small difference: k*
 # over J (claims 3, 5: 6), Xi over M at k = 20 (claims 6, 7: 8, cheap: one
