@@ -228,6 +228,25 @@ def test_a_departure_completes_an_agents_barrier() -> None:
     assert kinds(out) == ["Cmd"] and a.drops.total() == 0
 
 
+def test_an_agent_sends_its_state_again_to_a_process_whose_token_comes() -> None:
+    # Peer mode: the link to agent 1 opened after both had sent State(3), so
+    # each missed the other's. The token's arrival is the cue to send it again.
+    a = agent()
+    a.counters.due = math.inf  # counters aside
+    assert a.on_alive(KEYS.agent_alive(1), True, now=0.0) == []  # no tick yet: nothing to send
+    first = a.on_obs(KEYS.obs(0), obs(0, 3, joined=True), now=1.0)
+    assert kinds(first) == ["State"]
+    assert a.on_alive(KEYS.agent_alive(1), True, now=1.1) == first  # still waiting: no Cmd
+    out = a.on_state(KEYS.state(1), state(1, 3).encode(), now=1.2)
+    assert kinds(out) == ["Cmd"]
+    # Decided already, it sends the State anyway: the other may still lack it.
+    assert a.on_alive(KEYS.agent_alive(1), True, now=1.3) == first and a.cmds == 1
+    assert a.on_alive(KEYS.agent_alive(1), False, now=1.4) == []  # a departure needs nothing
+    assert a.on_hub(KEYS.hub_alive, True, now=1.5) == first  # a (re)started hub, likewise
+    assert a.on_hub(KEYS.hub_alive, True, now=1.6) == []  # the same hub's token again
+    assert a.drops.total() == 0
+
+
 def test_a_real_time_agent_decides_at_once_on_the_newest_states() -> None:
     a = agent()
     a.on_state(KEYS.state(1), state(1, 6, (5.0, 5.0)).encode(), now=0.0)

@@ -192,16 +192,30 @@ class AgentLogic:
         except wire.WireError as err:
             self.drops.add(err)
             return NOTHING
-        return self._decided(now)  # a departure may complete the barrier
+        out = self._own_again() if present else []
+        self._act(out, now)  # a departure may complete the barrier
+        return out
 
     def on_hub(self, key: str, present: bool, now: float) -> list[Out]:
         came = present and not self.hub_alive
         self.hub_alive = present
+        out = self._own_again() if came else []
         if came and self.use_hub and not self.subscribed_direct:
             # Said here, when the token comes: an agent that never read directly
             # has no switch for its driver to report.
-            return [(LOG, Note("reading the hub's bundles"))]
-        return NOTHING
+            out.append((LOG, Note("reading the hub's bundles")))
+        return out
+
+    def _own_again(self) -> list[Out]:
+        """This tick's State once more, for a process whose token just came.
+
+        Its token is declared after its subscriptions, so it gets this copy. It
+        may have missed the first: in peer mode the link between two agents can
+        open after the world's Obs(t) reached both (the world starts once it sees
+        every token, not once every pair of agents is linked), and a State sent
+        before it is lost. A hub restarted mid-tick is in the same place.
+        """
+        return [(self.state_key, self.own)] if self.own is not None else []
 
     # ----------------------------------------------------------- the clock
     def wake_at(self) -> float:
