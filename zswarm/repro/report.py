@@ -404,7 +404,7 @@ def _departures(g: Grid) -> list[str]:
             "k grid",
             ", ".join(str(k) for k in g.ks),
             "every k in 1..49 (figures)",
-            "fits the run in about half an hour; dense where the optima lie",
+            f"{len(g.ks)} of the {b.n_agents - 1} values keep the run short; dense where the optima lie",
         ],
     ]
     return [
