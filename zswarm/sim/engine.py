@@ -839,53 +839,148 @@ def _grid_neighbours(  # type: ignore[no-untyped-def]
 # the fastest caches however large N is.
 PAIR_CHUNK = 256
 
+# From k >= EVERY_PAIR_FROM (n - 1) on (and N <= PAIR_CHUNK), step 7 computes
+# every pair's term once (_every_pair_terms) instead of each slot's: the
+# N (N - 1) / 2 terms cost about as much as 0.58 N (N - 1) slots' terms,
+# since a slot's sum then only reads its term (tests/parity/test_pair_terms.py
+# checks both give the same bits; tools/bench_sim.py's k column measures them).
+EVERY_PAIR_FROM = 0.57
+
+
+@numba.njit(cache=True)
+def every_pair(n: int, kk: int) -> bool:
+    """Whether step 7 computes every pair's term once for N = n and kk slots an agent."""
+    return n <= PAIR_CHUNK and kk >= EVERY_PAIR_FROM * (n - 1)
+
+
+@numba.njit(cache=True, inline="always")
+def _weigh(wx, wy, count, d):  # type: ignore[no-untyped-def]
+    """(wx, wy)[:count], differences x_i - x_j, times w(r) in place, with
+    exactly _pair_weight's operations.
+
+    Contiguous arrays only, so the loop vectorises (an indexed load inside
+    it keeps LLVM from vectorising). The power's loop runs over a fixed five
+    bits (d + 1 <= 17), taking a product only where d + 1 has the bit, which
+    is the product sequence of _power.
+    """
+    e = d + 1
+    for s in range(np.uint64(count)):
+        a = wx[s]
+        b = wy[s]
+        r = math.sqrt(a * a + b * b)
+        base = 1.0 / (r if r > R_FLOOR else R_FLOOR)  # max(r, R_FLOOR)
+        out = 1.0
+        for bit in range(5):
+            out = out * base if (e >> bit) & 1 else out
+            base = base * base
+        wx[s] = out * a
+        wy[s] = out * b
+
+
+# Indices are unsigned in the loops of step 7: numba then leaves out the
+# wrap-around of negative indices, a few instructions per array access.
+
 
 @numba.njit(cache=True)
 def _pair_terms(nbr, xs, ys, kk, d, wx, wy, sx, sy):  # type: ignore[no-untyped-def]
-    """Step 7's sums: per neighbour slot q of agent i, w(r) (x_i - x_j) with
-    exactly _pair_weight's operations, summed per agent in slot order
-    (ascending id), PAIR_CHUNK agents at a time (wx, wy: PAIR_CHUNK * kk).
+    """Step 7's sums: per neighbour slot q of agent i, w(r) (x_i - x_j),
+    summed per agent in slot order (ascending id), PAIR_CHUNK agents at a
+    time (wx, wy: PAIR_CHUNK * kk).
 
-    The differences are gathered first, so that the loop doing the sqrt and
-    the division reads and writes contiguous arrays only and vectorises
-    (an indexed load inside it keeps LLVM from vectorising). The power's
-    loop runs over a fixed five bits (d + 1 <= 17), taking a product only
-    where d + 1 has the bit, which is the product sequence of _power.
+    The differences are gathered first, so that _weigh reads and writes
+    contiguous arrays.
     """
     n = xs.shape[0]
-    e = d + 1
+    ukk = np.uint64(kk)
     for first in range(0, n, PAIR_CHUNK):
         last = min(first + PAIR_CHUNK, n)
-        row = 0  # slot offsets by increment: LLVM compiles (i - first) * kk into slower loops
+        row = np.uint64(0)  # slot offsets by increment: LLVM compiles (i - first) * kk into slower loops
         for i in range(first, last):
             xi = xs[i]
             yi = ys[i]
-            for q in range(kk):
-                j = nbr[i, q]
+            for q in range(ukk):
+                j = np.uint64(nbr[i, q])
                 wx[row + q] = xi - xs[j]
                 wy[row + q] = yi - ys[j]
-            row += kk
-        for s in range((last - first) * kk):
-            a = wx[s]
-            b = wy[s]
-            r = math.sqrt(a * a + b * b)
-            base = 1.0 / (r if r > R_FLOOR else R_FLOOR)  # max(r, R_FLOOR)
-            out = 1.0
-            for bit in range(5):
-                out = out * base if (e >> bit) & 1 else out
-                base = base * base
-            wx[s] = out * a
-            wy[s] = out * b
-        row = 0
+            row += ukk
+        _weigh(wx, wy, (last - first) * kk, d)
+        row = np.uint64(0)
         for i in range(first, last):
             ax = 0.0
             ay = 0.0
-            for q in range(kk):
+            for q in range(ukk):
                 ax = ax + wx[row + q]
                 ay = ay + wy[row + q]
             sx[i] = ax
             sy[i] = ay
-            row += kk
+            row += ukk
+
+
+@numba.njit(cache=True)
+def _pair_order(n, term):  # type: ignore[no-untyped-def]
+    """The layout of _every_pair_terms, into term (n * n): term[i * n + j]
+    is where agent i's term from j lies in its wx, wy (P = n (n - 1) / 2).
+
+    The unordered pairs are listed by shift, (i, i + s mod n) for s = 1, 2,
+    ..., n // 2 (for s = n / 2 only i < n / 2), so that each shift's
+    differences are read from contiguous arrays; a pair listed as (i, j)
+    holds x_i - x_j's term at p and its negation at P + p.
+    """
+    half = n * (n - 1) // 2
+    p = 0
+    for s in range(1, n // 2 + 1):
+        for i in range(n if 2 * s < n else n // 2):
+            j = (i + s) % n
+            term[i * n + j] = p
+            term[j * n + i] = half + p
+            p += 1
+
+
+@numba.njit(cache=True)
+def _every_pair_terms(nbr, xs, ys, kk, d, term, wx, wy, sx, sy):  # type: ignore[no-untyped-def]
+    """_pair_terms from every pair's term, computed once (laid out by
+    _pair_order in term; wx, wy: n (n - 1)), for when most pairs are
+    some agent's neighbours.
+
+    The term of j from i is exactly the negation of i's from j: the
+    differences negate exactly and give the same r. The sums are as in
+    _pair_terms, slot order; a term can differ only as -0.0 against 0.0,
+    which leaves a sum from 0.0 the same.
+    """
+    n = xs.shape[0]
+    half = n * (n - 1) // 2
+    un = np.uint64(n)
+    p = np.uint64(0)
+    for s in range(1, n // 2 + 1):
+        us = np.uint64(s)
+        if 2 * s < n:
+            for i in range(un - us):  # two runs over contiguous arrays: j = i + s, then i + s - n
+                wx[p + i] = xs[i] - xs[i + us]
+                wy[p + i] = ys[i] - ys[i + us]
+            for i in range(un - us, un):
+                wx[p + i] = xs[i] - xs[i + us - un]
+                wy[p + i] = ys[i] - ys[i + us - un]
+            p += un
+        else:
+            for i in range(us):
+                wx[p + i] = xs[i] - xs[i + us]
+                wy[p + i] = ys[i] - ys[i + us]
+    _weigh(wx, wy, half, d)
+    uhalf = np.uint64(half)
+    for s in range(uhalf):
+        wx[uhalf + s] = -wx[s]
+        wy[uhalf + s] = -wy[s]
+    row = np.uint64(0)
+    for i in range(n):
+        ax = 0.0
+        ay = 0.0
+        for q in range(kk):
+            u = term[row + np.uint64(nbr[i, q])]
+            ax = ax + wx[u]
+            ay = ay + wy[u]
+        sx[i] = ax
+        sy[i] = ay
+        row += un
 
 
 @numba.njit(cache=True)
@@ -944,8 +1039,13 @@ def _run(  # type: ignore[no-untyped-def]
     # step 4's result: slot q of agent i is nbr[i, q], ascending id in q (the
     # extra column is scratch for the all-pairs selection)
     nbr = np.zeros((n, kk + 1), dtype=np.int64)
-    wx = np.empty(kk * min(n, PAIR_CHUNK))  # slot arrays of one chunk of agents
-    wy = np.empty(kk * min(n, PAIR_CHUNK))
+    every = every_pair(n, kk)
+    # step 7's terms: of every pair, or of the slots of one chunk of agents
+    wx = np.empty(n * (n - 1) if every else kk * min(n, PAIR_CHUNK))
+    wy = np.empty(wx.shape[0])
+    term = np.empty(n * n if every else 0, dtype=np.uint64)
+    if every:
+        _pair_order(n, term)
     valid_t = np.empty(n, dtype=np.int64)
     sx = np.empty(n)
     sy = np.empty(n)
@@ -1024,7 +1124,10 @@ def _run(  # type: ignore[no-untyped-def]
                 for q in range(kk):
                     trace_nbr[step, i, q] = nbr[i, q]
         # 7. the repulsion sums, over neighbours in ascending id order
-        _pair_terms(nbr, xs, ys, kk, d, wx, wy, sx, sy)
+        if every:
+            _every_pair_terms(nbr, xs, ys, kk, d, term, wx, wy, sx, sy)
+        else:
+            _pair_terms(nbr, xs, ys, kk, d, wx, wy, sx, sy)
         # 5. the newest valid neighbour entry (ties: the nearest, then the
         # lower id); only an entry newer than the agent's own matters
         anyone = False
