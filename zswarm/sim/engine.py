@@ -993,16 +993,17 @@ def _newest_entries(nbr, xs, ys, kk, valid_t, slot_t, slot_j, best_t, best_j):  
     distances are computed only for the few slots that hold the newest.
     """
     n = xs.shape[0]
+    ukk = np.uint64(kk)  # unsigned indices: no negative-index wrap-around code
     for i in range(n):
         newest = NONE
-        for q in range(kk):
-            stamp = valid_t[nbr[i, q]]
+        for q in range(ukk):
+            stamp = valid_t[np.uint64(nbr[i, q])]
             slot_t[q] = stamp
             newest = max(newest, stamp)
         best_t[i] = newest
         if newest > valid_t[i]:
             m = 0
-            for q in range(kk):
+            for q in range(ukk):
                 slot_j[m] = nbr[i, q]
                 m += slot_t[q] == newest
             near = np.inf
