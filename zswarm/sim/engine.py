@@ -30,6 +30,8 @@ differs is only how the work is organised:
 * the repulsion terms of all neighbour slots are computed in one loop over
   contiguous arrays that vectorises (the neighbours' coordinates gathered
   first), and summed per agent in ascending id, the reference's order;
+  when most pairs are neighbours (k a large part of N), every pair's term
+  is computed once instead, a slot reading it or its exact negation;
 * step 5 keeps the stamps of an agent's slots from its first pass (the
   newest), so that distances are computed only for the few slots holding
   the newest;
@@ -842,8 +844,8 @@ PAIR_CHUNK = 256
 # From k >= EVERY_PAIR_FROM (n - 1) on (and N <= PAIR_CHUNK), step 7 computes
 # every pair's term once (_every_pair_terms) instead of each slot's: the
 # N (N - 1) / 2 terms cost about as much as 0.58 N (N - 1) slots' terms,
-# since a slot's sum then only reads its term (tests/parity/test_pair_terms.py
-# checks both give the same bits; tools/bench_sim.py's k column measures them).
+# since a slot's sum then only reads its term (measured at N = 50 on plan
+# FULL's runs; tests/parity/test_pair_terms.py checks both give the same bits).
 EVERY_PAIR_FROM = 0.57
 
 
