@@ -10,6 +10,8 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
+from zswarm.body.diffdrive import command_course, drive_substep
+from zswarm.body.diffdrive_compiled import drive_substeps
 from zswarm.params import ParamError
 from zswarm.repro import command
 from zswarm.repro.robots import (
@@ -17,7 +19,6 @@ from zswarm.repro.robots import (
     CommandLine,
     Limits,
     RobotSetup,
-    drive_substep,
     experiment,
     experiments,
     report_positions,
@@ -73,6 +74,49 @@ def test_the_loop_delays_a_command_by_the_set_latency() -> None:
     assert run.path_x is not None
     assert np.array_equal(run.path_x[0], run.path_x[3])  # three ticks of latency: no motion
     assert not np.array_equal(run.path_x[3], run.path_x[4])
+
+
+def test_the_spans_of_the_loop_are_its_active_commands_substep_by_substep() -> None:
+    rng = np.random.default_rng(11)
+    for substeps, delay in [(25, 1), (25, 0), (25, 25), (25, 67), (4, 9), (1, 3)]:
+        line = CommandLine(2, substeps, delay)
+        for t in range(6):
+            line.issue(rng.normal(0.0, 0.05, (2, 2)))
+            first = t * substeps
+            unrolled = [course for course, count in line.spans(first, substeps) for _ in range(count)]
+            assert len(unrolled) == substeps
+            for j, course in enumerate(unrolled):
+                want = command_course(line.active(first + j))
+                assert all(np.array_equal(a, b) for a, b in zip(course, want, strict=True))
+    empty = CommandLine(1, 25, 5).spans(0, 60)  # nothing issued: no command all along
+    assert sum(n for _, n in empty) == 60 and all(not s.any() for (s, _), _ in empty)
+
+
+def test_the_compiled_body_is_drive_substep_bit_for_bit() -> None:
+    # Random bodies and commands, with the cases that take other branches:
+    # zero commands, commands along the heading or against it, robots at the walls.
+    rng = np.random.default_rng(7)
+    n = 64
+    hi = LIM.arena - LIM.margin
+    for trial in range(40):
+        x = rng.uniform(LIM.margin - 0.05, hi + 0.05, (n, 2)).clip(LIM.margin, hi)
+        heading = rng.uniform(-math.pi, math.pi, n)
+        speed = rng.uniform(0.0, LIM.v_max, n) * (rng.random(n) < 0.7)
+        turn = rng.uniform(-LIM.omega_max, LIM.omega_max, n) * (rng.random(n) < 0.7)
+        body = Body(x, heading, speed, turn)
+        cmd = rng.normal(0.0, 0.07, (n, 2))
+        cmd[rng.random(n) < 0.15] = 0.0
+        along = rng.random(n) < 0.1
+        cmd[along] = 0.1 * np.stack([np.cos(heading[along]), np.sin(heading[along])], axis=1)
+        cmd[:4] = [[-0.1, 0.0], [0.0, -1e-300], [1e-3, 0.0], [0.0, 0.0]]
+        count = [1, 2, 24, 25, 67][trial % 5]
+        want = body
+        for _ in range(count):
+            want = drive_substep(want, cmd, LIM)
+        got = drive_substeps(body, command_course(cmd), count, LIM)
+        for name in ("x", "heading", "speed", "turn"):
+            assert getattr(got, name).tobytes() == getattr(want, name).tobytes(), (trial, name)
+    assert body.x.tobytes() == x.tobytes()  # the state it was given is left alone
 
 
 def test_turn_rate_and_acceleration_limits_hold() -> None:

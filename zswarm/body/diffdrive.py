@@ -5,9 +5,10 @@ as a `Body`.
 This module owns how a simulated differential-drive robot moves. The
 vectorised parts (`DriveState`, `Limits`, `drive_substep`, `CommandLine`,
 `standard_normal`; a leading robot axis) step every robot of the in-process
-robot experiment (`zswarm.repro.robots`); `DiffDriveBody` steps one robot of
-an agent process with the same functions on a one-row axis, so that a robot
-in its own process moves as it does in the experiment.
+robot experiment (`zswarm.repro.robots`, through `drive_substep`'s compiled
+twin in `zswarm.body.diffdrive_compiled`, the same bits); `DiffDriveBody`
+steps one robot of an agent process with the same functions on a one-row
+axis, so that a robot in its own process moves as it does in the experiment.
 
 Units. Lengths are arena units (one unit is `unit_m` metres: rho in the robot
 set-up), velocities units per tick, one tick 1 / `tick_hz` seconds, times in
@@ -188,6 +189,12 @@ class Limits:
         )
 
 
+def command_course(v_cmd: F64) -> tuple[F64, F64]:
+    """The commands' speeds and directions (radians): all a body needs of a command."""
+    vx, vy = v_cmd[:, 0], v_cmd[:, 1]
+    return np.sqrt(vx * vx + vy * vy), np.arctan2(vy, vx)
+
+
 def drive_substep(body: DriveState, v_cmd: F64, lim: Limits) -> DriveState:
     """One substep of the bodies following their active commands within their limits.
 
@@ -197,10 +204,8 @@ def drive_substep(body: DriveState, v_cmd: F64, lim: Limits) -> DriveState:
     update fills one array instead of stacking two.
     """
     dt = lim.dt
-    vx, vy = v_cmd[:, 0], v_cmd[:, 1]
-    s_cmd = np.sqrt(vx * vx + vy * vy)
+    s_cmd, want = command_course(v_cmd)
     moving = s_cmd > 0  # a zero command has no direction: brake, keep the heading
-    want = np.arctan2(vy, vx)
     err = np.where(moving, _wrap(want - body.heading), 0.0)
     abs_err = np.abs(err)
     # The fastest turn that can still stop on the commanded heading.
@@ -233,15 +238,41 @@ class CommandLine:
     def __init__(self, n: int, substeps: int, delay: int) -> None:
         self.substeps, self.delay = substeps, delay
         self.issued: list[F64] = []
+        self.courses: list[tuple[F64, F64]] = []  # command_course of each issued command
         self.zero = np.zeros((n, 2))
+        self.zero_course = command_course(self.zero)
 
     def issue(self, v_cmd: F64) -> None:
         self.issued.append(v_cmd.copy())
+        self.courses.append(command_course(self.issued[-1]))
+
+    def _index(self, substep: int) -> int:
+        """Which issued command is at the wheels during global substep `substep` (-1: none yet)."""
+        idx = (substep - self.delay) // self.substeps
+        return min(idx, len(self.issued) - 1) if idx >= 0 else -1
 
     def active(self, substep: int) -> F64:
         """The command at the wheels during global substep `substep`."""
-        idx = (substep - self.delay) // self.substeps
-        return self.issued[min(idx, len(self.issued) - 1)] if idx >= 0 else self.zero
+        idx = self._index(substep)
+        return self.issued[idx] if idx >= 0 else self.zero
+
+    def spans(self, first: int, count: int) -> list[tuple[tuple[F64, F64], int]]:
+        """Substeps `first` to `first + count - 1` as runs of one active command:
+        (its command_course, the run's substeps), in order."""
+        out: list[tuple[tuple[F64, F64], int]] = []
+        k, end = first, first + count
+        while k < end:
+            idx = self._index(k)
+            if idx < 0:  # none yet: until the first arrives (or to the end if none was issued)
+                change = self.delay if k < self.delay else end
+            elif idx < len(self.issued) - 1:
+                change = (idx + 1) * self.substeps + self.delay  # the next one arrives
+            else:
+                change = end  # the newest drives until another is issued
+            n = min(change, end) - k
+            out.append((self.courses[idx] if idx >= 0 else self.zero_course, n))
+            k += n
+        return out
 
 
 def standard_normal(seed: int, ids: object, t: int) -> F64:

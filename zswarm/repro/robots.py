@@ -65,11 +65,11 @@ from zswarm.body.diffdrive import (
     DriveSpec,
     Limits,
     delay_substeps,
-    drive_substep,
     jittered,
     start_heading,
 )
 from zswarm.body.diffdrive import DriveState as Body
+from zswarm.body.diffdrive_compiled import drive_substeps
 from zswarm.core import rng
 from zswarm.core.agents import Candidates, decide, shared_memory, sight
 from zswarm.core.seeds import derive_seed
@@ -266,8 +266,8 @@ def run_robots(setup: RobotSetup, memory: bool, seed: int, record: bool = False)
         # 9. The command travels the loop; the bodies follow what reaches their wheels.
         line.issue(a.v)
         before = body.x
-        for s in range(setup.substeps):
-            body = drive_substep(body, line.active(t * setup.substeps + s), lim)
+        for course, count in line.spans(t * setup.substeps, setup.substeps):
+            body = drive_substeps(body, course, count, lim)
         robot_dist += float(np.hypot(body.x[:, 0] - before[:, 0], body.x[:, 1] - before[:, 1]).sum())
         if record:
             xs.append(body.x.copy())
