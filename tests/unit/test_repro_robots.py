@@ -21,6 +21,7 @@ from zswarm.repro.robots import (
     RobotSetup,
     experiment,
     experiments,
+    report_jitter,
     report_positions,
     robot_seed,
     run_robots,
@@ -183,6 +184,17 @@ def test_localisation_noise_is_seeded_reproducible_and_sized() -> None:
     state = pickle.dumps(np.random.get_state())
     report_positions(x, SETUP, 7, 4)
     assert pickle.dumps(np.random.get_state()) == state  # global state untouched
+
+
+def test_a_runs_jitter_drawn_at_once_is_every_ticks_report_bit_for_bit() -> None:
+    rng = np.random.default_rng(5)
+    x = rng.uniform(0.5, 6.0, (6, 2))
+    for seed in (0, 7, 2**40 + 3):
+        table = report_jitter(SETUP, seed, 6, 300)
+        assert table is not None and table.shape == (300, 6, 2)
+        for t in range(300):
+            assert (x + table[t]).tobytes() == report_positions(x, SETUP, seed, t).tobytes(), (seed, t)
+    assert report_jitter(replace(SETUP, position_noise_m=0.0), 0, 6, 10) is None
 
 
 def test_target_start_is_out_of_reach_or_at_the_set_distance() -> None:

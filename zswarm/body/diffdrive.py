@@ -275,20 +275,26 @@ class CommandLine:
         return out
 
 
-def standard_normal(seed: int, ids: object, t: int) -> F64:
-    """(n, 2) independent N(0, 1) draws for robots `ids` at tick t (Box-Muller, counter-based)."""
+def standard_normal(seed: int, ids: object, t: object) -> F64:
+    """(..., 2) independent N(0, 1) draws for robots `ids` at ticks `t`, broadcast
+    together ((n, 2) for one tick); Box-Muller, counter-based."""
     u1 = rng.uniform(seed, NOISE_U1, ids, t)  # type: ignore[arg-type]
     u2 = rng.uniform(seed, NOISE_U2, ids, t)  # type: ignore[arg-type]
     r = np.sqrt(-2.0 * np.log1p(-u1))  # 1 - u1 is in (0, 1]: no log(0)
-    return np.stack([r * np.cos(2 * math.pi * u2), r * np.sin(2 * math.pi * u2)], axis=1)
+    return np.stack([r * np.cos(2 * math.pi * u2), r * np.sin(2 * math.pi * u2)], axis=-1)
+
+
+def jitter(figures: DriveFigures, seed: int, ids: object, t: object) -> F64:
+    """The localisation jitter (units) of robots `ids` at ticks `t`, broadcast together, (..., 2)."""
+    out: F64 = standard_normal(seed, ids, t) * (figures.position_noise_m / figures.unit_m)
+    return out
 
 
 def jittered(x: F64, figures: DriveFigures, seed: int, ids: object, t: int) -> F64:
     """Positions `x` of robots `ids` as reported at tick t: plus localisation jitter."""
     if figures.position_noise_m == 0:
         return x.copy()
-    noise: F64 = standard_normal(seed, ids, t) * (figures.position_noise_m / figures.unit_m)
-    return x + noise
+    return x + jitter(figures, seed, ids, t)
 
 
 def start_heading(seed: int, ids: object) -> F64:

@@ -20,10 +20,11 @@ poses to a central computer that moves the virtual target and tells the
 robots within rho where it is):
 
 1. Localisation: every robot's reported position is its true position plus
-   Gaussian noise (`report_positions`). Everything the experiment computes
-   (the target's flight, coverage, sightings, neighbours, repulsion) uses the
-   reported positions, as the target computer and the robots only ever had
-   those. Coverage is therefore counted as the target computer counted it.
+   Gaussian noise (`report_positions`; a run draws all its ticks' noise at
+   once, `report_jitter`). Everything the experiment computes (the target's
+   flight, coverage, sightings, neighbours, repulsion) uses the reported
+   positions, as the target computer and the robots only ever had those.
+   Coverage is therefore counted as the target computer counted it.
 2. Steps 1 to 8 of docs/strategy.md with the reported positions.
 3. The command each robot decided enters the loop and reaches its wheels
    `latency_s` later (`CommandLine`); until then the previous command drives.
@@ -65,6 +66,7 @@ from zswarm.body.diffdrive import (
     DriveSpec,
     Limits,
     delay_substeps,
+    jitter,
     jittered,
     start_heading,
 )
@@ -196,6 +198,15 @@ def report_positions(x: F64, setup: RobotSetup, seed: int, t: int) -> F64:
     return jittered(x, setup, seed, np.arange(len(x)), t)
 
 
+def report_jitter(setup: RobotSetup, seed: int, n: int, ticks: int) -> F64 | None:
+    """The jitter `report_positions` adds at ticks 0 to ticks - 1, (ticks, n, 2), drawn
+    in one pass (a run's worth of six-robot draws costs mostly numpy's per-call
+    overhead); None without noise, where a report is the position itself."""
+    if setup.position_noise_m == 0:
+        return None
+    return jitter(setup, seed, np.arange(n)[None, :], np.arange(ticks)[:, None])
+
+
 def target_start(setup: RobotSetup, params: Params, robots: F64) -> F64:
     """Where the target starts (units), as documented on RobotSetup."""
     seed, centre = params.seed, params.arena / 2
@@ -244,12 +255,13 @@ def run_robots(setup: RobotSetup, memory: bool, seed: int, record: bool = False)
         turn=np.zeros(n),
     )
     line = CommandLine(n, setup.substeps, setup.delay_substeps())
+    noise = report_jitter(setup, seed, n, params.steps)
     covered = engaged = 0
     target_dist = robot_dist = 0.0
     xs, ys = [body.x.copy()], [tg.y[0].copy()]
     for t in range(params.steps):
         # Localisation: the strategy and the target computer see the reports.
-        a = replace(a, x=report_positions(body.x, setup, seed, t))
+        a = replace(a, x=body.x.copy() if noise is None else body.x + noise[t])
         # 1. The target sees the robots, coverage is recorded, it moves.
         d2 = contact_d2(tg.y, a.x)
         covered += int(coverage(d2, params).sum())
