@@ -71,7 +71,6 @@ from zswarm.body.diffdrive import (
     start_heading,
 )
 from zswarm.body.diffdrive import DriveState as Body
-from zswarm.body.diffdrive_compiled import drive_substeps
 from zswarm.core import rng
 from zswarm.core.agents import Candidates, decide, shared_memory, sight
 from zswarm.core.seeds import derive_seed
@@ -240,6 +239,10 @@ class RobotRun:
 
 
 def run_robots(setup: RobotSetup, memory: bool, seed: int, record: bool = False) -> RobotRun:
+    # numba is imported here, not with the module: the hardware launcher reads
+    # RobotSetup and its helpers without driving a run.
+    from zswarm.body.diffdrive_compiled import drive_substeps
+
     params = setup.params(memory, seed)
     world = initial_world(params)
     a: Agents = world.agents
