@@ -7,6 +7,8 @@ from __future__ import annotations
 
 import math
 import pickle
+import subprocess
+import sys
 from dataclasses import replace
 from pathlib import Path
 
@@ -72,6 +74,17 @@ def test_a_diff_drive_body_follows_the_experiment_model_row_for_row() -> None:
                 wheels = np.array([c])
             state = drive_substep(state, wheels, lim)
         assert b.pose(tick(t + 1)) == (state.x[0, 0], state.x[0, 1], state.heading[0])
+
+
+def test_a_diff_drive_body_and_the_hardware_launcher_load_no_compiler() -> None:
+    # The experiment drives its robots compiled; a robot's own process, and
+    # the launcher that starts them, must not pay numba's memory and start-up.
+    code = (
+        "import sys; import zswarm.body.diffdrive, zswarm.body.experiment; "
+        "from zswarm.body import make_body; print('numba' in sys.modules)"
+    )
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    assert out.stdout.strip() == "False"
 
 
 def test_a_diff_drive_body_keeps_its_limits_and_never_moves_sideways() -> None:
