@@ -5,7 +5,9 @@ from __future__ import annotations
 import json
 import subprocess
 import sys
+from collections.abc import Callable, Iterator, Sequence
 from pathlib import Path
+from typing import TypeVar
 
 import numpy as np
 import pytest
@@ -128,6 +130,38 @@ def test_sweep_interrupted_by_ctrl_c_keeps_its_results_and_resumes(tmp_path: Pat
     finish = zswarm(*cmd[3:])
     assert "40 runs" in finish.stdout
     assert len(out.read_text().splitlines()) == 40
+
+
+T = TypeVar("T")
+R = TypeVar("R")
+
+
+class Backwards:
+    """An executor whose runs finish in the reverse of their order."""
+
+    def imap_unordered(self, fn: Callable[[T], R], items: Sequence[T]) -> Iterator[R]:
+        return iter([fn(item) for item in reversed(items)])
+
+    def describe(self) -> str:
+        return "backwards"
+
+    def close(self) -> None:
+        pass
+
+
+def test_a_sweep_returns_its_runs_in_their_order_however_they_finish_or_resume(tmp_path: Path) -> None:
+    runs = sweeping.expand(Params(steps=30, n_agents=5, k=2), [("k", [1, 2, 3, 4])], seeds=1)
+    want = [r.params.k for r in runs]
+    at_once = sweeping.run_sweep(runs, tmp_path / "a.jsonl", progress=False, executor=Backwards())
+    assert [r["params"]["k"] for r in at_once] == want
+    resumed = tmp_path / "b.jsonl"
+    sweeping.run_sweep(runs[2:], resumed, progress=False, executor=Backwards())  # the last two first
+    again = sweeping.run_sweep(runs, resumed, progress=False, executor=Backwards())
+    assert [r["params"]["k"] for r in again] == want
+    timing = {"wall_s", "agent_steps_per_s"}  # the only fields two runs of a seed may differ in
+    assert [{f: v for f, v in r.items() if f not in timing} for r in again] == [
+        {f: v for f, v in r.items() if f not in timing} for r in at_once
+    ]
 
 
 def test_results_of_other_numerics_are_not_reused(tmp_path: Path) -> None:

@@ -38,6 +38,11 @@ def run_key(params: Params, numerics: int = NUMERICS_VERSION) -> str:
     return json.dumps({"numerics": numerics, "params": params.to_dict()}, sort_keys=True)
 
 
+def result_key(rec: dict[str, Any]) -> str:
+    """The run key of a result record (one written before versions were recorded is version 1)."""
+    return run_key(Params.from_dict(rec["params"]), rec.get("numerics", 1))
+
+
 def parse_axis(spec: str) -> tuple[str, list[Any]]:
     """`name=v1,v2,...` or `name=a:b` / `name=a:b:step` (integers, b inclusive)."""
     name, sep, values = spec.partition("=")
@@ -118,8 +123,7 @@ def load_done(path: Path) -> dict[str, dict[str, Any]]:
             continue
         try:
             rec = json.loads(line)
-            # results written before versions were recorded are version 1
-            done[run_key(Params.from_dict(rec["params"]), rec.get("numerics", 1))] = rec
+            done[result_key(rec)] = rec
         except (ValueError, KeyError, TypeError) as exc:
             raise ParamError(f"{path} holds a line that is not a zswarm result: {exc}") from None
     if tail:
@@ -187,28 +191,31 @@ def run_sweep(
     on_result: Callable[[dict[str, Any]], None] | None = None,
     executor: Executor | None = None,
 ) -> list[dict[str, Any]]:
-    """Run what is not yet in `out`; return every result of these runs.
+    """Run what is not yet in `out`; return every result of these runs, in
+    the order of `runs`.
 
     The runs execute on `executor` (default: `workers` local processes).
     Results are appended to `out` in the order they finish, one whole line
-    each, written and flushed by this process alone.
+    each, written and flushed by this process alone. The returned order is
+    the runs' whatever finished when, so that a report made from a resumed
+    sweep equals one made from a sweep run at once.
     """
     runs = list(runs)
+    keys = [run_key(r.params) for r in runs]
     out.parent.mkdir(parents=True, exist_ok=True)
     done = load_done(out)
-    todo = [r for r in runs if run_key(r.params) not in done]
-    results = [done[run_key(r.params)] for r in runs if run_key(r.params) in done]
+    todo = [r for r, key in zip(runs, keys, strict=True) if key not in done]
     if progress and done:
-        sys.stderr.write(f"resuming: {len(results)} of {len(runs)} runs already in {out}\n")
+        sys.stderr.write(f"resuming: {len(runs) - len(todo)} of {len(runs)} runs already in {out}\n")
     bar = Progress(len(todo)) if progress and todo else None
     executor = executor if executor is not None else LocalPool(workers)
     with out.open("a") as fh:
         for rec in executor.imap_unordered(_execute, todo):
             fh.write(json.dumps(rec, sort_keys=True) + "\n")
             fh.flush()
-            results.append(rec)
+            done[result_key(rec)] = rec
             if on_result is not None:
                 on_result(rec)
             if bar is not None:
                 bar.advance()
-    return results
+    return [done[key] for key in keys]
