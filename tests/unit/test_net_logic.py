@@ -245,6 +245,9 @@ def test_an_agent_sends_its_state_again_to_a_process_whose_token_comes() -> None
     assert a.on_hub(KEYS.hub_alive, True, now=1.5) == first  # a (re)started hub, likewise
     assert a.on_hub(KEYS.hub_alive, True, now=1.6) == []  # the same hub's token again
     assert a.drops.total() == 0
+    # In real time the next tick's State comes soon anyway: nothing again.
+    a.on_obs(KEYS.obs(0), obs(0, 4, lockstep=False, wait=0.0), now=2.0)
+    assert a.on_alive(KEYS.agent_alive(1), True, now=2.1) == []
 
 
 def test_a_real_time_agent_decides_at_once_on_the_newest_states() -> None:

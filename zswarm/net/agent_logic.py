@@ -94,6 +94,7 @@ class AgentLogic:
         self.pending: wire.Obs | None = None  # the tick not decided yet
         self.deadline = math.inf  # lockstep: decide at this time at the latest
         self.own: wire.State | None = None
+        self.lockstep = True  # the clock of the newest Obs
         self.last_cmd: wire.Cmd | None = None  # sent again if the same Obs comes again
         self.cmds = 0
         self.counters = CounterReport(
@@ -141,7 +142,7 @@ class AgentLogic:
         state = self.step.observe(obs)
         if self.proofs is not None:
             self.proofs.observed(obs, state)
-        self.pending, self.own = obs, state
+        self.pending, self.own, self.lockstep = obs, state, obs.lockstep
         self.deadline = now + obs.wait
         self.store.begin(obs.t)
         out = [*out, (self.state_key, state)]
@@ -213,9 +214,13 @@ class AgentLogic:
         may have missed the first: in peer mode the link between two agents can
         open after the world's Obs(t) reached both (the world starts once it sees
         every token, not once every pair of agents is linked), and a State sent
-        before it is lost. A hub restarted mid-tick is in the same place.
+        before it is lost. A hub restarted mid-tick is in the same place. Only
+        in lockstep, where a decision waits for this tick's states; in real
+        time the next tick's State comes soon enough, and N agents answering
+        every join would cost N^2 deliveries.
         """
-        return [(self.state_key, self.own)] if self.own is not None else []
+        own = self.own
+        return [(self.state_key, own)] if own is not None and self.lockstep else []
 
     # ----------------------------------------------------------- the clock
     def wake_at(self) -> float:
