@@ -12,7 +12,7 @@ differs is only how the work is organised:
   - all pairs: all N^2 squared distances; last step's set of an agent is
     kept if all its members are still nearer than every other agent (agents
     move little, so this mostly holds), checked in the same pass over the
-    row as its distances;
+    row as its distances, which are stored only for the rows that change;
   - grid (cell lists): the agents sorted into cells (taller than wide)
     each step; an agent's candidates are those in the cells under the
     square around it that holds last step's set; memory O(N k);
@@ -32,9 +32,9 @@ differs is only how the work is organised:
   first), and summed per agent in ascending id, the reference's order;
   when most pairs are neighbours (k a large part of N), every pair's term
   is computed once instead, a slot reading it or its exact negation;
-* step 5 keeps the stamps of an agent's slots from its first pass (the
-  newest), so that distances are computed only for the few slots holding
-  the newest;
+* step 5's newest stamp among an agent's neighbours is read in step 7's
+  pass over its slots, and distances are computed only for the few slots
+  holding it, of the agents it is newer for;
 * branches on unpredictable data are written as selects (a mispredicted
   branch costs more than computing both sides);
 * nothing is allocated per step, so memory is flat in T.
@@ -182,15 +182,6 @@ def _kth_smallest(buf, n, kth):  # type: ignore[no-untyped-def]
     return buf[kth]
 
 
-@numba.njit(cache=True)
-def _kth_smallest_of_row(dist2, i, kk, buf):  # type: ignore[no-untyped-def]
-    """The kk-th smallest of dist2[i] (exactly)."""
-    n = dist2.shape[1]
-    for j in range(n):
-        buf[j] = dist2[i, j]
-    return _kth_smallest(buf, n, kk - 1)
-
-
 _BIGGEST = np.int64(0x7FFFFFFFFFFFFFFF)
 
 
@@ -234,24 +225,25 @@ def _select_neighbours(i, kk, thr, m, cand_d2, cand_id, nbr, member):  # type: i
 
 
 @numba.njit(cache=True)
-def _drop_farthest(i, m, cand_d2, cand_id, nbr, member):  # type: ignore[no-untyped-def]
-    """_select_neighbours for m = kk + 1 candidates (the usual change: one
-    agent in, one out): all but the farthest, of the farthest tied the
-    highest id (the lowest are kept), found in one pass."""
-    top = np.int64(-1)
-    out = 0
-    for s in range(m):
-        b = _bits(cand_d2[s])
-        later = b >= top  # ties: the later, higher id
-        top = b if later else top
-        out = s if later else out
+def _swap_member(i, kk, out, new, nbr, member, row):  # type: ignore[no-untyped-def]
+    """Agent i's set nbr[i, :kk] (ascending id) with member out left and
+    agent new joined, still ascending (row: scratch of kk)."""
+    member[i, out] = 0
+    member[i, new] = -1
     q = 0
-    for s in range(m):
-        j = cand_id[s]
-        keep = s != out
-        member[i, j] = -np.int64(keep)
-        nbr[i, q] = j
-        q += keep
+    pending = True
+    for a in range(kk):
+        j = nbr[i, a]
+        if pending and new < j:
+            row[q] = new
+            q += 1
+            pending = False
+        row[q] = j
+        q += j != out
+    if pending:
+        row[q] = new
+    for a in range(kk):
+        nbr[i, a] = row[a]
 
 
 @numba.njit(cache=True)
@@ -364,7 +356,7 @@ def _move_targets(x, y, h, w, w_age, contacts, dash, cov, t, fp, ip, key_wx, key
 
 
 @numba.njit(cache=True)
-def _all_pairs_neighbours(xs, ys, kk, dist2, member, cached, buf, cand_d2, cand_id, nbr):  # type: ignore[no-untyped-def]
+def _all_pairs_neighbours(xs, ys, kk, row, member, cached, buf, cand_d2, cand_id, nbr):  # type: ignore[no-untyped-def]
     """Step 4 from all N^2 squared distances (self: +inf, so never a neighbour).
 
     Last step's set of an agent is kept if all its members are still nearer
@@ -390,43 +382,59 @@ def _all_pairs_neighbours(xs, ys, kk, dist2, member, cached, buf, cand_d2, cand_
         for j in range(n):
             dx = xs[j] - xi0
             dy = ys[j] - xi1
-            d = dx * dx + dy * dy
-            dist2[i, j] = d
-            b = _bits(d)
+            b = _bits(dx * dx + dy * dy)
             m = np.int64(member[i, j])  # -1 or 0, sign-extended
             far = max(far, b & m)
             near = min(near, b | (m & _BIGGEST))
-        dist2[i, i] = np.inf
+        if cached[i] and far < near:
+            continue
+        for j in range(n):  # the row again, kept this time: few rows change
+            dx = xs[j] - xi0
+            dy = ys[j] - xi1
+            row[j] = dx * dx + dy * dy
+        row[i] = np.inf
         if not cached[i]:
             for j in range(n):
-                cand_d2[j] = dist2[i, j]
+                cand_d2[j] = row[j]
                 cand_id[j] = j
-            thr = _kth_smallest_of_row(dist2, i, kk, buf)
+                buf[j] = row[j]
+            thr = _kth_smallest(buf, n, kk - 1)
             _select_neighbours(i, kk, thr, n, cand_d2, cand_id, nbr, member)
             member[i, i] = -1
             cached[i] = True
             continue
-        if far < near:
-            continue
         if kk == 1:  # the nearest is at near: the first (lowest id) there
             j = 0
-            while _bits(dist2[i, j]) != near:
+            while _bits(row[j]) != near:
                 j += 1
             member[i, nbr[i, 0]] = 0
             member[i, j] = -1
             nbr[i, 0] = j
             continue
+        # the candidates: no farther than far; with one newcomer (the usual
+        # change) the farthest of them leaves, of those at far the highest
+        # id (the lower are kept), all found in one pass that vectorises
+        m = 0
+        new = np.int64(-1)
+        out = np.int64(-1)
+        for j in range(n):
+            b = _bits(row[j])
+            near_enough = b <= far
+            m += near_enough
+            new = max(new, j if near_enough & (member[i, j] == 0) else -1)
+            out = max(out, j if b == far else -1)
+        if m == kk + 1:
+            if out != new:
+                _swap_member(i, kk, out, new, nbr, member, cand_id)
+            continue
         m = 0
         for j in range(n):
-            d = dist2[i, j]
+            d = row[j]
             cand_d2[m] = d
             cand_id[m] = j
             m += _bits(d) <= far
-        if m == kk + 1:
-            _drop_farthest(i, m, cand_d2, cand_id, nbr, member)
-        else:
-            thr = _kth_of_candidates(cand_d2, m, kk, buf)
-            _select_neighbours(i, kk, thr, m, cand_d2, cand_id, nbr, member)
+        thr = _kth_of_candidates(cand_d2, m, kk, buf)
+        _select_neighbours(i, kk, thr, m, cand_d2, cand_id, nbr, member)
 
 
 # The grid's functions allocate nothing, so they are compiled without numba's
@@ -837,8 +845,8 @@ def _grid_neighbours(  # type: ignore[no-untyped-def]
             stood[i] = False
 
 
-# Agents whose pair terms are computed together: their slot arrays stay in
-# the fastest caches however large N is.
+# Up to this many agents step 7 may compute every pair's term (its arrays
+# grow as N^2).
 PAIR_CHUNK = 256
 
 # From k >= EVERY_PAIR_FROM (n - 1) on (and N <= PAIR_CHUNK), step 7 computes
@@ -847,6 +855,18 @@ PAIR_CHUNK = 256
 # since a slot's sum then only reads its term (measured at N = 50 on plan
 # FULL's runs; tests/parity/test_pair_terms.py checks both give the same bits).
 EVERY_PAIR_FROM = 0.57
+
+
+# Slots whose terms _pair_terms computes together (whole agents, at least
+# one): few enough that the gather of the next chunk overlaps the divisions
+# of this one, enough that each vector loop runs long.
+SLOT_CHUNK = 40
+
+
+@numba.njit(cache=True)
+def slot_chunk(kk: int) -> int:
+    """Agents whose slot terms _pair_terms computes together."""
+    return max(1, -(-SLOT_CHUNK // kk))
 
 
 @numba.njit(cache=True)
@@ -884,26 +904,34 @@ def _weigh(wx, wy, count, d):  # type: ignore[no-untyped-def]
 
 
 @numba.njit(cache=True)
-def _pair_terms(nbr, xs, ys, kk, d, wx, wy, sx, sy):  # type: ignore[no-untyped-def]
+def _pair_terms(nbr, xs, ys, kk, d, wx, wy, sx, sy, valid_t=None, best_t=None):  # type: ignore[no-untyped-def]
     """Step 7's sums: per neighbour slot q of agent i, w(r) (x_i - x_j),
-    summed per agent in slot order (ascending id), PAIR_CHUNK agents at a
-    time (wx, wy: PAIR_CHUNK * kk).
+    summed per agent in slot order (ascending id), slot_chunk(kk) agents at
+    a time (wx, wy: at least kk slot_chunk(kk)); with valid_t, step 5's
+    newest stamp among i's neighbours into best_t[i], from the same reads.
 
     The differences are gathered first, so that _weigh reads and writes
-    contiguous arrays.
+    contiguous arrays; the chunks are small, so that the gather of one
+    runs while the divisions of the last are still under way.
     """
     n = xs.shape[0]
     ukk = np.uint64(kk)
-    for first in range(0, n, PAIR_CHUNK):
-        last = min(first + PAIR_CHUNK, n)
+    chunk = slot_chunk(kk)
+    for first in range(0, n, chunk):
+        last = min(first + chunk, n)
         row = np.uint64(0)  # slot offsets by increment: LLVM compiles (i - first) * kk into slower loops
         for i in range(first, last):
             xi = xs[i]
             yi = ys[i]
+            newest = NONE
             for q in range(ukk):
                 j = np.uint64(nbr[i, q])
                 wx[row + q] = xi - xs[j]
                 wy[row + q] = yi - ys[j]
+                if valid_t is not None:
+                    newest = max(newest, valid_t[j])
+            if best_t is not None:
+                best_t[i] = newest
             row += ukk
         _weigh(wx, wy, (last - first) * kk, d)
         row = np.uint64(0)
@@ -939,7 +967,7 @@ def _pair_order(n, term):  # type: ignore[no-untyped-def]
 
 
 @numba.njit(cache=True)
-def _every_pair_terms(nbr, xs, ys, kk, d, term, wx, wy, sx, sy):  # type: ignore[no-untyped-def]
+def _every_pair_terms(nbr, xs, ys, kk, d, term, wx, wy, sx, sy, valid_t=None, best_t=None):  # type: ignore[no-untyped-def]
     """_pair_terms from every pair's term, computed once (laid out by
     _pair_order in term; wx, wy: n (n - 1)), for when most pairs are
     some agent's neighbours.
@@ -976,38 +1004,37 @@ def _every_pair_terms(nbr, xs, ys, kk, d, term, wx, wy, sx, sy):  # type: ignore
     for i in range(n):
         ax = 0.0
         ay = 0.0
+        newest = NONE
         for q in range(kk):
-            u = term[row + np.uint64(nbr[i, q])]
+            j = np.uint64(nbr[i, q])
+            u = term[row + j]
             ax = ax + wx[u]
             ay = ay + wy[u]
+            if valid_t is not None:
+                newest = max(newest, valid_t[j])
         sx[i] = ax
         sy[i] = ay
+        if best_t is not None:
+            best_t[i] = newest
         row += un
 
 
 @numba.njit(cache=True)
-def _newest_entries(nbr, xs, ys, kk, valid_t, slot_t, slot_j, best_t, best_j):  # type: ignore[no-untyped-def]
-    """Step 5: per agent i, the newest valid stamp among its neighbours into
-    best_t[i] and, where it is newer than i's own, the nearest neighbour
-    holding it (ties: the lower id) into best_j[i].
-
-    The stamps of i's slots are kept from the first pass, so that the
-    distances are computed only for the few slots that hold the newest.
-    """
+def _nearest_newest(nbr, xs, ys, kk, valid_t, best_t, slot_j, best_j):  # type: ignore[no-untyped-def]
+    """Step 5's rest: per agent i whose neighbours' newest valid stamp
+    best_t[i] (from step 7's reads) is newer than its own, the nearest
+    neighbour holding it (ties: the lower id) into best_j[i]; distances are
+    computed only for the few slots that hold it."""
     n = xs.shape[0]
     ukk = np.uint64(kk)  # unsigned indices: no negative-index wrap-around code
     for i in range(n):
-        newest = NONE
-        for q in range(ukk):
-            stamp = valid_t[np.uint64(nbr[i, q])]
-            slot_t[q] = stamp
-            newest = max(newest, stamp)
-        best_t[i] = newest
+        newest = best_t[i]
         if newest > valid_t[i]:
             m = 0
             for q in range(ukk):
-                slot_j[m] = nbr[i, q]
-                m += slot_t[q] == newest
+                j = nbr[i, q]
+                slot_j[m] = j
+                m += valid_t[np.uint64(j)] == newest
             near = np.inf
             for s in range(m):  # in ascending id, as the slots
                 j = slot_j[s]
@@ -1044,7 +1071,7 @@ def _run(  # type: ignore[no-untyped-def]
     nbr = np.zeros((n, kk + 1), dtype=np.int64)
     every = every_pair(n, kk)
     # step 7's terms: of every pair, or of the slots of one chunk of agents
-    wx = np.empty(n * (n - 1) if every else kk * min(n, PAIR_CHUNK))
+    wx = np.empty(n * (n - 1) if every else kk * slot_chunk(kk))
     wy = np.empty(wx.shape[0])
     term = np.empty(n * n if every else 0, dtype=np.uint64)
     if every:
@@ -1054,11 +1081,10 @@ def _run(  # type: ignore[no-untyped-def]
     sy = np.empty(n)
     best_t = np.empty(n, dtype=np.int64)
     best_j = np.empty(n, dtype=np.int64)
-    slot_t = np.empty(kk, dtype=np.int64)  # step 5's scratch: one agent's slots
-    slot_j = np.empty(kk, dtype=np.int64)
+    slot_j = np.empty(kk, dtype=np.int64)  # step 5's scratch: one agent's slots
     # all pairs: N x N (none with the grid)
     side = 0 if grid else n
-    dist2 = np.empty((side, side))
+    row = np.empty(side)  # one agent's squared distances
     member = np.zeros((side, side), dtype=np.int8)
     cached = np.zeros(n, dtype=np.bool_)  # agent i's set in nbr is from last step
     # candidates of a changed set, with their squared distances (both searches)
@@ -1120,28 +1146,24 @@ def _run(  # type: ignore[no-untyped-def]
             _grid_neighbours(xs, ys, kk, geo, home, start, gx, gy, gid, cached, stood,
                              band_d2, band_id, buf, sel, tie, mark, nbr)  # fmt: skip
         else:
-            _all_pairs_neighbours(xs, ys, kk, dist2, member, cached,
+            _all_pairs_neighbours(xs, ys, kk, row, member, cached,
                                   buf, band_d2, band_id, nbr)  # fmt: skip
         if record_nbr:
             for i in range(n):
                 for q in range(kk):
                     trace_nbr[step, i, q] = nbr[i, q]
-        # 7. the repulsion sums, over neighbours in ascending id order
-        if every:
-            _every_pair_terms(nbr, xs, ys, kk, d, term, wx, wy, sx, sy)
-        else:
-            _pair_terms(nbr, xs, ys, kk, d, wx, wy, sx, sy)
         # 5. the newest valid neighbour entry (ties: the nearest, then the
-        # lower id); only an entry newer than the agent's own matters
-        anyone = False
+        # lower id); only an entry newer than the agent's own matters. The
+        # newest stamps are read with step 7's differences.
         for j in range(n):
             sj = share_t[j]
             valid_t[j] = sj if t <= sj + memory else NONE
-            anyone |= valid_t[j] != NONE
-        if anyone:
-            _newest_entries(nbr, xs, ys, kk, valid_t, slot_t, slot_j, best_t, best_j)
+        # 7. the repulsion sums, over neighbours in ascending id order
+        if every:
+            _every_pair_terms(nbr, xs, ys, kk, d, term, wx, wy, sx, sy, valid_t, best_t)
         else:
-            best_t[:] = NONE
+            _pair_terms(nbr, xs, ys, kk, d, wx, wy, sx, sy, valid_t, best_t)
+        _nearest_newest(nbr, xs, ys, kk, valid_t, best_t, slot_j, best_j)
         # 5-8. every agent decides from the snapshot
         for i in range(n):
             xi0 = xs[i]
