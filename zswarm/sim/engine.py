@@ -12,7 +12,7 @@ differs is only how the work is organised:
   - all pairs: all N^2 squared distances; last step's set of an agent is
     kept if all its members are still nearer than every other agent (agents
     move little, so this mostly holds), checked in the same pass over the
-    row as its distances, which are stored only for the rows that change;
+    row as its distances (one row's at a time, kept in the fastest cache);
   - grid (cell lists): the agents sorted into cells (taller than wide)
     each step; an agent's candidates are those in the cells under the
     square around it that holds last step's set; memory O(N k);
@@ -225,25 +225,24 @@ def _select_neighbours(i, kk, thr, m, cand_d2, cand_id, nbr, member):  # type: i
 
 
 @numba.njit(cache=True)
-def _swap_member(i, kk, out, new, nbr, member, row):  # type: ignore[no-untyped-def]
-    """Agent i's set nbr[i, :kk] (ascending id) with member out left and
-    agent new joined, still ascending (row: scratch of kk)."""
-    member[i, out] = 0
-    member[i, new] = -1
+def _drop_farthest(i, m, cand_d2, cand_id, nbr, member):  # type: ignore[no-untyped-def]
+    """_select_neighbours for m = kk + 1 candidates (the usual change: one
+    agent in, one out): all but the farthest, of the farthest tied the
+    highest id (the lowest are kept), found in one pass."""
+    top = np.int64(-1)
+    out = 0
+    for s in range(m):
+        b = _bits(cand_d2[s])
+        later = b >= top  # ties: the later, higher id
+        top = b if later else top
+        out = s if later else out
     q = 0
-    pending = True
-    for a in range(kk):
-        j = nbr[i, a]
-        if pending and new < j:
-            row[q] = new
-            q += 1
-            pending = False
-        row[q] = j
-        q += j != out
-    if pending:
-        row[q] = new
-    for a in range(kk):
-        nbr[i, a] = row[a]
+    for s in range(m):
+        j = cand_id[s]
+        keep = s != out
+        member[i, j] = -np.int64(keep)
+        nbr[i, q] = j
+        q += keep
 
 
 @numba.njit(cache=True)
@@ -382,16 +381,14 @@ def _all_pairs_neighbours(xs, ys, kk, row, member, cached, buf, cand_d2, cand_id
         for j in range(n):
             dx = xs[j] - xi0
             dy = ys[j] - xi1
-            b = _bits(dx * dx + dy * dy)
+            d = dx * dx + dy * dy
+            row[j] = d
+            b = _bits(d)
             m = np.int64(member[i, j])  # -1 or 0, sign-extended
             far = max(far, b & m)
             near = min(near, b | (m & _BIGGEST))
         if cached[i] and far < near:
             continue
-        for j in range(n):  # the row again, kept this time: few rows change
-            dx = xs[j] - xi0
-            dy = ys[j] - xi1
-            row[j] = dx * dx + dy * dy
         row[i] = np.inf
         if not cached[i]:
             for j in range(n):
@@ -411,30 +408,17 @@ def _all_pairs_neighbours(xs, ys, kk, row, member, cached, buf, cand_d2, cand_id
             member[i, j] = -1
             nbr[i, 0] = j
             continue
-        # the candidates: no farther than far; with one newcomer (the usual
-        # change) the farthest of them leaves, of those at far the highest
-        # id (the lower are kept), all found in one pass that vectorises
-        m = 0
-        new = np.int64(-1)
-        out = np.int64(-1)
-        for j in range(n):
-            b = _bits(row[j])
-            near_enough = b <= far
-            m += near_enough
-            new = max(new, j if near_enough & (member[i, j] == 0) else -1)
-            out = max(out, j if b == far else -1)
-        if m == kk + 1:
-            if out != new:
-                _swap_member(i, kk, out, new, nbr, member, cand_id)
-            continue
         m = 0
         for j in range(n):
             d = row[j]
             cand_d2[m] = d
             cand_id[m] = j
             m += _bits(d) <= far
-        thr = _kth_of_candidates(cand_d2, m, kk, buf)
-        _select_neighbours(i, kk, thr, m, cand_d2, cand_id, nbr, member)
+        if m == kk + 1:
+            _drop_farthest(i, m, cand_d2, cand_id, nbr, member)
+        else:
+            thr = _kth_of_candidates(cand_d2, m, kk, buf)
+            _select_neighbours(i, kk, thr, m, cand_d2, cand_id, nbr, member)
 
 
 # The grid's functions allocate nothing, so they are compiled without numba's
