@@ -6,6 +6,8 @@ stamp read in step 7's pass)."""
 
 from __future__ import annotations
 
+from typing import Literal
+
 import numpy as np
 import pytest
 from helpers import assert_same_agents, assert_same_targets
@@ -18,7 +20,7 @@ from zswarm.sim import engine
 
 @pytest.mark.parametrize("k", [1, 2, 7, 20, 28, 49])
 @pytest.mark.parametrize("policy", ["evasive", "nonevasive"])
-def test_engine_equals_the_reference_at_n50(k: int, policy: str) -> None:
+def test_engine_equals_the_reference_at_n50(k: int, policy: Literal["evasive", "nonevasive"]) -> None:
     params = Params(k=k, policy=policy, v_agent=0.1, steps=150, seed=k + 50 * (policy == "evasive"))
     world = initial_world(params)
     fast = engine.run(world, params, params.steps, record=True, neighbours=True)
