@@ -35,12 +35,16 @@ def both_sums(x: np.ndarray, kk: int, d: int, g: np.random.Generator) -> tuple[n
     xs, ys = np.ascontiguousarray(x[:, 0]), np.ascontiguousarray(x[:, 1])
     slots = np.empty(kk * min(n, engine.PAIR_CHUNK))
     per_slot = np.empty((2, n))
-    engine._pair_terms(nbr, xs, ys, kk, d, slots, slots.copy(), per_slot[0], per_slot[1])
+    valid_t = np.full(n, engine.NONE, dtype=np.int64)  # step 5's inputs and outputs, not checked here
+    best_t = np.empty(n, dtype=np.int64)
+    engine._pair_terms(nbr, xs, ys, kk, d, slots, slots.copy(), per_slot[0], per_slot[1], valid_t, best_t)
     term = np.empty(n * n, dtype=np.uint64)
     engine._pair_order(n, term)
     pairs = np.empty(n * (n - 1))
     every = np.empty((2, n))
-    engine._every_pair_terms(nbr, xs, ys, kk, d, term, pairs, pairs.copy(), every[0], every[1])
+    engine._every_pair_terms(
+        nbr, xs, ys, kk, d, term, pairs, pairs.copy(), every[0], every[1], valid_t, best_t
+    )
     return per_slot, every
 
 

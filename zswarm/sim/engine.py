@@ -888,10 +888,10 @@ def _weigh(wx, wy, count, d):  # type: ignore[no-untyped-def]
 
 
 @numba.njit(cache=True)
-def _pair_terms(nbr, xs, ys, kk, d, wx, wy, sx, sy, valid_t=None, best_t=None):  # type: ignore[no-untyped-def]
+def _pair_terms(nbr, xs, ys, kk, d, wx, wy, sx, sy, valid_t, best_t):  # type: ignore[no-untyped-def]
     """Step 7's sums: per neighbour slot q of agent i, w(r) (x_i - x_j),
     summed per agent in slot order (ascending id), slot_chunk(kk) agents at
-    a time (wx, wy: at least kk slot_chunk(kk)); with valid_t, step 5's
+    a time (wx, wy: at least kk slot_chunk(kk)), and step 5's
     newest stamp among i's neighbours into best_t[i], from the same reads.
 
     The differences are gathered first, so that _weigh reads and writes
@@ -912,10 +912,8 @@ def _pair_terms(nbr, xs, ys, kk, d, wx, wy, sx, sy, valid_t=None, best_t=None): 
                 j = np.uint64(nbr[i, q])
                 wx[row + q] = xi - xs[j]
                 wy[row + q] = yi - ys[j]
-                if valid_t is not None:
-                    newest = max(newest, valid_t[j])
-            if best_t is not None:
-                best_t[i] = newest
+                newest = max(newest, valid_t[j])
+            best_t[i] = newest
             row += ukk
         _weigh(wx, wy, (last - first) * kk, d)
         row = np.uint64(0)
@@ -951,7 +949,7 @@ def _pair_order(n, term):  # type: ignore[no-untyped-def]
 
 
 @numba.njit(cache=True)
-def _every_pair_terms(nbr, xs, ys, kk, d, term, wx, wy, sx, sy, valid_t=None, best_t=None):  # type: ignore[no-untyped-def]
+def _every_pair_terms(nbr, xs, ys, kk, d, term, wx, wy, sx, sy, valid_t, best_t):  # type: ignore[no-untyped-def]
     """_pair_terms from every pair's term, computed once (laid out by
     _pair_order in term; wx, wy: n (n - 1)), for when most pairs are
     some agent's neighbours.
@@ -994,12 +992,10 @@ def _every_pair_terms(nbr, xs, ys, kk, d, term, wx, wy, sx, sy, valid_t=None, be
             u = term[row + j]
             ax = ax + wx[u]
             ay = ay + wy[u]
-            if valid_t is not None:
-                newest = max(newest, valid_t[j])
+            newest = max(newest, valid_t[j])
         sx[i] = ax
         sy[i] = ay
-        if best_t is not None:
-            best_t[i] = newest
+        best_t[i] = newest
         row += un
 
 
