@@ -11,8 +11,13 @@ fault, the time to detect and to recover with Xi before, during and after,
 and for the whole log the ticks logged, missing and duplicated, to
 results/bench/faults.md and .json (tools/benchlog.py).
 
-    python tools/bench_faults.py                  # N = 10, 2000 ticks at 50 Hz (about a minute)
-    python tools/bench_faults.py --agents 20 --no-partition
+    python tools/bench_faults.py                  # N = 20, J = 5, L = 20, 2000 ticks at 50 Hz
+    python tools/bench_faults.py --agents 16 --no-partition
+
+The default setting is one where the swarm finds and tracks its targets all
+along (Xi over a 50-tick window between 0.05 and 0.25 at every fault's tick
+in the simulator, 0.12 over the run), so that the Xi columns say what a
+fault costs.
 """
 
 from __future__ import annotations
@@ -76,12 +81,25 @@ def namespaces_possible() -> bool:
     )
 
 
+def simulated(params_path: Path, plan: Path, pace: float) -> tuple[float, float]:
+    """Xi and Theta of `zswarm sim --faults PLAN` with the run's parameters, ticks of 1 / pace."""
+    from zswarm.faults import plan as plans
+    from zswarm.params import Params
+    from zswarm.sim.runner import SimFaults, run_one
+
+    params = Params.from_toml(params_path)
+    sim = run_one(params, faults=SimFaults.of_plan(plans.load(plan), params, tick_s=1.0 / pace))
+    return sim.xi, sim.theta
+
+
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    ap.add_argument("--agents", type=int, default=10)
+    ap.add_argument("--agents", type=int, default=20)
     ap.add_argument("--ticks", type=int, default=2000)
     ap.add_argument("--pace", type=float, default=50.0, help="lockstep ticks per second at most")
-    ap.add_argument("--arena", type=float, default=8.0, help="side L: small enough for N agents to track")
+    ap.add_argument("--arena", type=float, default=20.0, help="side L: small enough for N agents to track")
+    ap.add_argument("--targets", type=int, default=5, help="J: enough for Xi in a window to say something")
+    ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--no-partition", action="store_true", help="leave out the network fault")
     ap.add_argument("--no-save", action="store_true", help="do not write results/bench/faults.md and .json")
     args = ap.parse_args()
@@ -93,7 +111,8 @@ def main() -> int:
         plan.write_text(PLAN + (PARTITION if partition else ""))
         argv = [sys.executable, "-m", "zswarm.cli", "up", "--agents", str(args.agents), "--ticks",
                 str(args.ticks), "--pace", str(args.pace), "--faults", str(plan), "--run-dir", str(run_dir),
-                "--quiet", "--lease-ms", "1000", "--arena", str(args.arena),
+                "--quiet", "--lease-ms", "1000", "--arena", str(args.arena), "--targets", str(args.targets),
+                "--seed", str(args.seed), "--k", "5",
                 "--swarm", f"benchfaults{os.getpid()}"]  # fmt: skip
         print(f"running zswarm up under the fault plan ({args.ticks} ticks)...", file=sys.stderr, flush=True)
         up = subprocess.run(argv, capture_output=True, text=True, timeout=30 + 4 * args.ticks / args.pace)
@@ -104,6 +123,8 @@ def main() -> int:
         result: dict[str, Any] = json.loads(report.stdout)
         logged = [r["t"] for r in map(json.loads, (run_dir / "monitor.jsonl").read_text().splitlines())
                   if "t" in r and "event" not in r]  # fmt: skip
+        summary = json.loads((run_dir / "summary.json").read_text())
+        sim = simulated(run_dir / "params.toml", plan, args.pace)
     counts = Counter(logged)
     missing = sorted(set(range(args.ticks)) - set(counts))
     duplicated = sorted(t for t, n in counts.items() if n > 1)
@@ -119,16 +140,21 @@ def main() -> int:
                      f"{num(f['detect_ticks'], 'd')} ticks / {num(f['detect_s'], '.2f')} s",
                      f"{num(f['recover_ticks'], 'd')} ticks / {num(f['recover_s'], '.2f')} s",
                      *(num(f[k], ".3f") for k in ("xi_before", "xi_during", "xi_after"))])  # fmt: skip
-    whole = [["ticks run", "ticks logged", "missing", "logged twice", "gaps filled from the history"],
+    head: list[object] = ["ticks run", "ticks logged", "missing", "logged twice",
+                          "gaps filled from the history", "Xi, Theta", "zswarm sim --faults"]  # fmt: skip
+    whole: list[list[object]] = [head,
              [args.ticks, len(logged), len(missing), len(duplicated),
-              sum(1 for g in result["gaps"] if g.get("filled"))]]  # fmt: skip
+              sum(1 for g in result["gaps"] if g.get("filled")),
+              f"{summary['xi']:.6f}, {summary['theta']:.6f}", f"{sim[0]:.6f}, {sim[1]:.6f}"
+              + (" (equal)" if sim == (summary["xi"], summary["theta"]) else " (**differs**)")]]  # fmt: skip
     text = benchlog.markdown_table(rows) + "\n\n" + benchlog.markdown_table(whole)
     print(text)
     if not partition:
         print("(no partition: network namespaces need root and iproute2)")
     if not args.no_save:
         notes = (
-            f"N = {args.agents}, L = {args.arena:g}, lockstep paced at {args.pace:g} Hz, lease 1000 ms; "
+            f"N = {args.agents}, k = 5, J = {args.targets}, L = {args.arena:g}, seed {args.seed}, lockstep"
+            f" paced at {args.pace:g} Hz, lease 1000 ms, default flags otherwise; "
             "the killed monitor, world and router are started again 1 s later with the same command "
             "line. *detect*: from "
             "the fault to the first agent_leave or drop of alive agents; *recover*: to alive agents back "
@@ -136,7 +162,8 @@ def main() -> int:
             "(docs/faults.md, Timeline and report)."
             + ("" if partition else " The partition was left out: network namespaces could not be made.")
         )
-        data = {"report": result, "missing": missing, "duplicated": duplicated, "partition": partition}
+        data = {"report": result, "missing": missing, "duplicated": duplicated, "partition": partition,
+                "xi_theta": [summary["xi"], summary["theta"]], "simulator": list(sim)}  # fmt: skip
         md, _ = benchlog.write_results("faults", text, data, title="Faults: detection, recovery, ticks lost",
                                        notes=notes)  # fmt: skip
         print(f"written: {md}")

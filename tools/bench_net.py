@@ -121,6 +121,9 @@ def reference_us() -> float:
     return best
 
 
+START_TIMEOUT = 600  # seconds `up` waits for the agents of a run of more than 50
+
+
 def run_up(
     n: int, ticks: int, flags: list[str], workdir: Path, name: str, code: Path | None = None
 ) -> dict[str, Any]:
@@ -128,8 +131,11 @@ def run_up(
     run_dir = workdir / f"{name.replace(' ', '_')}-{len(list(workdir.iterdir()))}"
     k = min(20, n - 1)
     swarm = f"bench{os.getpid()}-{len(list(workdir.iterdir()))}"
+    # 200 agents importing and opening sessions at once on a loaded 2-core machine can take
+    # longer than up's default wait for them; a world that starts without them ticks nothing.
+    start = ["--start-timeout", str(START_TIMEOUT)] if n > 50 else []
     argv = [sys.executable, "-m", "zswarm.cli", "up", "--agents", str(n), "--k", str(k),
-            "--ticks", str(ticks), *flags, "--run-dir", str(run_dir), "--quiet",
+            "--ticks", str(ticks), *flags, *start, "--run-dir", str(run_dir), "--quiet",
             "--swarm", swarm]  # fmt: skip
     load, ref = os.getloadavg()[0], reference_us()
     env = dict(os.environ)
@@ -173,6 +179,8 @@ def run_up(
         for r in map(json.loads, (run_dir / "monitor.jsonl").read_text().splitlines())
         if "t" in r and "event" not in r
     )
+    if not durations:  # a world that started without its agents (they were late) logs no tick
+        raise SystemExit(f"{name}: the monitor logged no tick (did the agents start in time?):\n{out}")
     cpu_ms: dict[str, float] = {}
     steal = float("nan")
     if len(marks) == 2 and marks[1][0] > marks[0][0]:
@@ -403,10 +411,14 @@ def hub_ceiling(n: int, rounds: int) -> float:
 
 
 GOAL_ROWS = ("lockstep N=50", "real-time 10 Hz N=50")
+LARGE_GOAL_ROWS = ("lockstep N=200", "real-time 10 Hz N=200")  # with --large
 
 NOTES = """Goals on the 2-core machine: at least 50 lockstep ticks/s at N = 50, and under 1 % late
-ticks in real time at 10 Hz with N = 50. *median ms* and *p99 ms*: tick durations (in real time,
-the period). *stretched %*: real-time ticks that closed off the schedule. *load*: the 1-minute load
+ticks in real time at 10 Hz with N = 50; further: 150 lockstep ticks/s at N = 50, 20 at N = 200,
+10 Hz at N = 200 with under 1 % late ticks, and half the CPU per agent tick of the code before it
+(the rows against another checkout, run in turn with this one's; CHECKOUT in the command, named
+by its commit in the goal rows). *median ms* and *p99 ms*: tick durations (in real time, the
+period). *stretched %*: real-time ticks that closed off the schedule. *load*: the 1-minute load
 average before the run; *ref us*: one agent decision in a warm loop just before it; *steal %*: CPU
 time the hypervisor gave to other guests during it. *per agent*: CPU ms of one agent's tick, the
 same work in every run. docs/performance.md explains each figure."""
@@ -438,6 +450,37 @@ def markdown(rows: list[dict[str, Any]]) -> str:
                          "from 20 % to 80 % of each run):", benchlog.markdown_table(cpu)])  # fmt: skip
 
 
+def checkout_label(path: Path) -> str:
+    """The other checkout as the results name it: by its commit, never by
+    its path on this machine."""
+    try:
+        head = subprocess.run(
+            ["git", "-C", str(path), "rev-parse", "--short=12", "HEAD"],
+            capture_output=True,
+            text=True,
+            check=True,
+        ).stdout.strip()
+    except (OSError, subprocess.CalledProcessError):
+        return "the other checkout"
+    dirty = subprocess.run(
+        ["git", "-C", str(path), "status", "--porcelain"], capture_output=True, text=True
+    ).stdout
+    return f"commit {head}" + (" (with uncommitted changes)" if dirty.strip() else "")
+
+
+def public_argv(argv: list[str]) -> list[str]:
+    """The command line with --against's path replaced by CHECKOUT."""
+    out = []
+    for i, a in enumerate(argv):
+        if i > 0 and argv[i - 1] == "--against":
+            out.append("CHECKOUT")
+        elif a.startswith("--against="):
+            out.append("--against=CHECKOUT")
+        else:
+            out.append(a)
+    return out
+
+
 def spread(values: list[float]) -> str:
     v = [x for x in values if x == x]  # a run too short for its CPU marks gives NaN
     return f"{statistics.median(v):.4g} [{min(v):.4g} - {max(v):.4g}]" if v else "-"
@@ -450,19 +493,24 @@ def main() -> int:
     ap.add_argument("--ceiling", action="store_true", help="also measure the bare Zenoh all-to-all ceiling")
     ap.add_argument(
         "--repeat", type=int, default=1, metavar="R",
-        help="run the two goal rows (lockstep and 10 Hz at N=50) R times, interleaved, and add their spread",
+        help="run the goal rows (lockstep and 10 Hz at N=50; with --large N=200 too) R times, interleaved,"
+        " and add their spread",
     )  # fmt: skip
     ap.add_argument(
         "--against", type=Path, metavar="CHECKOUT",
         help="also run the goal rows with another checkout, alternating with this one (before/after)",
     )  # fmt: skip
-    ap.add_argument("--large", action="store_true", help="add the N = 200 rows (lockstep, 5 Hz)")
+    ap.add_argument(
+        "--large", action="store_true",
+        help="add the N = 200 rows (lockstep, 5 Hz, 10 Hz); lockstep and 10 Hz are goal rows then",
+    )  # fmt: skip
     ap.add_argument("--no-save", action="store_true", help="do not write results/bench/net.md and .json")
     args = ap.parse_args()
     if args.against is not None and not (args.against / "zswarm" / "cli.py").is_file():
         ap.error(f"--against {args.against}: not a zswarm checkout (no zswarm/cli.py)")
     if not 1 <= args.repeat <= 20:
         ap.error(f"--repeat={args.repeat} is not allowed: in [1, 20]")
+    other = checkout_label(args.against) if args.against is not None else ""
     scale = 0.3 if args.quick else 1.0
     plan: list[tuple[int, int, list[str], str]] = []
     if args.only != "realtime":
@@ -477,7 +525,9 @@ def main() -> int:
             plan.append((200, max(50, int(300 * scale)), ["--lockstep"], "lockstep N=200"))
         if args.only != "lockstep":
             plan.append((200, max(50, int(600 * scale)), ["--rate", "5"], "real-time 5 Hz N=200"))
-    goals = [row for row in plan if row[3] in GOAL_ROWS]
+            plan.append((200, max(50, int(600 * scale)), ["--rate", "10"], "real-time 10 Hz N=200"))
+    goal_names = GOAL_ROWS + (LARGE_GOAL_ROWS if args.large else ())
+    goals = [row for row in plan if row[3] in goal_names]
     rows = []
     repeats: dict[str, list[dict[str, Any]]] = {}
     with tempfile.TemporaryDirectory(prefix="zswarm-bench-") as tmp:
@@ -523,8 +573,8 @@ def main() -> int:
     goal_table: list[list[object]] = [["goal row", "code", "figure", "median [min - max]", "one by one"]]
     if args.repeat > 1 or args.against is not None:
         print(f"\ngoal rows over {args.repeat} runs: median [min - max]")
-        sides = [("this checkout", repeats)] + ([(str(args.against), against)] if args.against else [])
-        for name in GOAL_ROWS:
+        sides = [("this checkout", repeats)] + ([(other, against)] if args.against else [])
+        for name in goal_names:
             for code, table in sides:
                 runs = table.get(name, [])
                 if not runs:
@@ -558,10 +608,10 @@ def main() -> int:
             parts += [f"Goal rows over {args.repeat} interleaved runs:", benchlog.markdown_table(goal_table)]
         if len(ceilings) > 1:
             parts += ["Bare Zenoh ceilings, rounds/s:", benchlog.markdown_table(ceilings)]
-        data = {"rows": rows, "repeats": repeats, "against": against, "against_checkout": str(args.against)}
+        data = {"rows": rows, "repeats": repeats, "against": against, "against_checkout": other}
         md, _ = benchlog.write_results(
             "net", "\n\n".join(parts), data, title="Distributed runtime: zswarm up on one machine",
-            notes=NOTES,
+            notes=NOTES, argv=public_argv(sys.argv),
         )  # fmt: skip
         print(f"\nwritten: {md}")
     return 0

@@ -11,9 +11,14 @@ Measures, in one process and one run so the ratios are fair on a noisy machine:
   (loaded from git, `--baseline`), and the plain numpy reference step
   (`zswarm.core.step.step`) where it is practical;
 * memory: the peak resident memory a run adds, at two T, and per agent;
+* sweeps: blocks of 8 runs (seeds 0-7) in the multi-run engine
+  (`zswarm.sim.lanes`) against the same runs one by one in the engine,
+  interleaved and repeated, over k at N = 50 and over N, with the numpy
+  reference step beside them;
 * the full reproduction's expected wall time (zswarm/repro/plan.py, FULL on
   two cores), from short runs of a sample of its runs, for the engine now
-  and the engine before.
+  (as `zswarm reproduce` runs it: blocks of the multi-run engine), the
+  engine run by run, and the engine before.
 
 The tables go to stdout and, with the machine, the commit and the command,
 to results/bench/sim.md and sim.json (tools/benchlog.py; `--out DIR` writes
@@ -44,13 +49,17 @@ from zswarm.core.state import World, initial_world
 from zswarm.core.step import step
 from zswarm.params import Params
 from zswarm.repro import plan
-from zswarm.sim import engine
-from zswarm.sim.runner import warm_up
+from zswarm.sim import engine, lanes
+from zswarm.sim import sweep as sweeping
+from zswarm.sim.runner import warm_up, warm_up_lanes
 
 SIZES = (50, 200, 1_000, 10_000)
 GOAL_N50 = 10e6  # agent-steps/s on one core at N = 50
 GOAL_N10K = 3e6  # agent-steps/s on one core at N = 10,000
-GOAL_REPRO_S = 600.0  # the full reproduction on two cores
+GOAL_REPRO_S = 300.0  # the full reproduction on two cores
+GOAL_SWEEP = 2.0  # a sweep at N = 50 in blocks over the same runs one by one, per core
+SWEEP_KS = (1, 2, 4, 8, 12, 20, 30, 40, 49)  # at N = 50
+SWEEP_SIZES = (12, 25, 100, 200)  # at the paper's density, k = min(20, N - 1)
 BASELINE = "f2f66d1"  # the engine before the grid search: all pairs only
 NUMPY_MAX_N = 1_000  # beyond, the reference's N x N arrays take seconds per step
 ALL_PAIRS_MAX_AGENT_STEPS = 2e5  # at N = 10,000 all pairs is slow: few steps
@@ -225,16 +234,116 @@ def kib(x: int | None) -> str:
     return "-" if x is None else f"{x / 1024:,.0f} KiB"
 
 
+def block_rates(params: list[Params], steps: int, repeats: int) -> dict[str, Any]:
+    """The same runs one by one in the engine and as blocks of the multi-run
+    engine, `repeats` times, interleaved (the order alternating): agent-steps
+    per second of each, per pair, and their ratios."""
+    worlds = [initial_world(p) for p in params]
+    agent_steps = sum(p.n_agents for p in params) * steps
+    single: list[float] = []
+    multi: list[float] = []
+    for rep in range(repeats):
+        for which in ("single", "multi") if rep % 2 == 0 else ("multi", "single"):
+            start = time.perf_counter()
+            if which == "single":
+                for w, p in zip(worlds, params, strict=True):
+                    engine.run(w, p, steps)
+                single.append(agent_steps / (time.perf_counter() - start))
+            else:
+                lanes.run(worlds, params, steps)
+                multi.append(agent_steps / (time.perf_counter() - start))
+    ratios = [m / s for s, m in zip(single, multi, strict=True)]
+    return {"single": single, "multi": multi, "ratios": ratios}
+
+
+def middle(xs: list[float]) -> float:
+    """The median (the upper one of an even count)."""
+    return sorted(xs)[len(xs) // 2]
+
+
+def sweep_table(args: argparse.Namespace) -> tuple[list[list[str]], list[dict[str, Any]]]:
+    """Blocks of LANES runs against the runs one by one, over k at N = 50 and over N."""
+    rows = [
+        [
+            "N",
+            "k",
+            "T per run",
+            "run by run (agent-steps/s)",
+            "multi-run engine",
+            "multi / run by run (median, range)",
+            "numpy reference",
+            "multi / numpy",
+        ]
+    ]
+    data = []
+    cases = [(50, k) for k in SWEEP_KS] + [(n, min(args.k, n - 1)) for n in SWEEP_SIZES]
+    for n, k in cases:
+        base = size_params(n, 25.0 * math.sqrt(n / 50), k)
+        params = [base.replace(seed=s) for s in range(lanes.LANES)]
+        steps = max(100, min(args.sweep_steps, int(args.sweep_agent_steps / n)))
+        got = block_rates(params, steps, args.repeats)
+        ref = numpy_rate(base, max(3, min(args.numpy_steps // 4, int(5e4 / n))))
+        single, multi, ratios = middle(got["single"]), middle(got["multi"]), got["ratios"]
+        rows.append(
+            [
+                f"{n:,}",
+                f"{k}",
+                f"{steps:,}",
+                mega(single),
+                mega(multi),
+                f"{middle(ratios):.2f} x ({min(ratios):.2f}-{max(ratios):.2f})",
+                mega(ref),
+                f"{multi / ref:.0f} x",
+            ]
+        )
+        data.append({"n_agents": n, "k": k, "steps": steps, "numpy": ref, **got})
+        print(" | ".join(rows[-1]), file=sys.stderr)
+    return rows, data
+
+
 def reproduction_estimate(
     args: argparse.Namespace, before: ModuleType
 ) -> tuple[list[list[str]], dict[str, Any]]:
-    """Seconds per agent-step over a sample of FULL's runs, times its agent-steps, over two cores."""
+    """Seconds per agent-step over a sample of FULL's runs, times its agent-steps, over two cores;
+    for the multi-run engine, seconds per step of a sample of the blocks `zswarm reproduce` runs,
+    times T and the number of blocks."""
     runs = plan.plan(plan.FULL).runs
     sample = runs[:: max(1, len(runs) // args.repro_sample)]
     total = sum(r.params.n_agents * r.params.steps for r in runs)
     out: dict[str, Any] = {"runs": len(runs), "sample": len(sample), "sample_steps": args.repro_steps}
     rows = [["full reproduction, 2 cores", "agent-steps/s (sample)", "expected wall time"]]
-    for name, run in (("engine now", engine.run), ("engine before", before.run)):
+    batches = sweeping.batches(runs)
+    picked = batches[:: max(1, len(batches) // args.repro_sample)]
+    seconds = steps = 0.0
+    per_step = []
+    for batch in picked:
+        params = [r.params for r in batch]
+        worlds = [initial_world(p) for p in params]
+        start = time.perf_counter()
+        if len(batch) > 1:
+            lanes.run(worlds, params, args.repro_steps)
+        else:
+            engine.run(worlds[0], params[0], args.repro_steps)
+        took = time.perf_counter() - start
+        per_step.append(took / args.repro_steps)
+        seconds += took
+        steps += sum(p.n_agents for p in params) * args.repro_steps
+    wall = sum(per_step) / len(per_step) * plan.FULL.steps * len(batches) / 2
+    out["engine now"] = {
+        "agent_steps_per_s": steps / seconds,
+        "wall_s": wall,
+        "batches": len(batches),
+        "sample_batches": len(picked),
+    }
+    full = sum(len(b) == lanes.LANES for b in batches)
+    rows.append(
+        [
+            f"engine now: {len(runs)} runs in {len(batches)} blocks ({full} of {lanes.LANES} runs)",
+            mega(steps / seconds),
+            f"{wall / 60:.1f} min",
+        ]
+    )
+    for name, run in (("run by run", engine.run), ("engine before", before.run)):
         seconds = steps = 0.0
         for r in sample:
             p = r.params
@@ -245,7 +354,7 @@ def reproduction_estimate(
         speed = steps / seconds
         wall = total / speed / 2
         out[name] = {"agent_steps_per_s": speed, "wall_s": wall}
-        label = f"{name}: {len(runs)} runs, T = {plan.FULL.steps:,}"
+        label = f"{name}: {len(runs)} runs, T = {plan.FULL.steps:,}, one at a time"
         rows.append([label, mega(speed), f"{wall / 60:.1f} min"])
     return rows, out
 
@@ -261,9 +370,18 @@ one neighbour search (the same bits: tests/parity/test_neighbours.py); *engine b
 is zswarm/sim/engine.py at the baseline revision, measured in this run;
 *numpy reference* is the plain vectorised step the engine is tested against.
 *Memory*: the peak resident memory a run adds (Linux VmHWM after a reset),
-at two T: equal figures mean nothing is allocated per step. *Full
-reproduction*: short runs of every m-th run of zswarm/repro/plan.py FULL, their
-agent-steps per second applied to all of FULL's agent-steps, over two workers."""
+at two T: equal figures mean nothing is allocated per step. *Sweeps*: 8 runs
+(seeds 0-7) of each N and k from the initial state, one by one in the engine
+and as one block of the multi-run engine (zswarm/sim/lanes.py, the same bits:
+tests/parity/test_lanes.py), in pairs whose order alternates; rates are
+medians, the ratio is each pair's; the numpy reference runs a few steps. *Full
+reproduction*: short runs of a sample of what zswarm reproduce runs (every m-th
+block of zswarm/repro/plan.py FULL's runs as sweep.batches groups them), their
+seconds per step applied to T and every block, over two workers; and every
+m-th run of FULL one at a time, its agent-steps per second applied to all of
+FULL's agent-steps. The simulations only: the measured full reproduction
+(compilation, the robot experiment and the report included) is in
+results/paper/REPRODUCTION.md."""
 
 
 def main() -> int:
@@ -273,7 +391,11 @@ def main() -> int:
     ap.add_argument("--agent-steps", type=int, default=2_000_000, help="N x T of each run in the size table")
     ap.add_argument("--numpy-steps", type=int, default=2_000)
     ap.add_argument("--memory-steps", type=int, default=200, help="the shorter T of the memory table")
-    ap.add_argument("--repro-sample", type=int, default=40, help="runs of FULL to time")
+    ap.add_argument("--sweep-steps", type=int, default=10_000, help="T of each run in the sweep table")
+    ap.add_argument(
+        "--sweep-agent-steps", type=int, default=500_000, help="N x T of each run in the sweep table, at most"
+    )
+    ap.add_argument("--repro-sample", type=int, default=40, help="runs (and blocks) of FULL to time")
     ap.add_argument("--repro-steps", type=int, default=10_000, help="steps of each sampled run")
     ap.add_argument("--k", type=int, default=20)
     ap.add_argument("--baseline", default=BASELINE, help="git revision of the engine to compare with")
@@ -283,7 +405,17 @@ def main() -> int:
     args = ap.parse_args()
     if args.memory_child:
         return memory_child(args.memory_child)
-    counts = ("steps", "repeats", "agent_steps", "numpy_steps", "memory_steps", "repro_sample", "repro_steps")
+    counts = (
+        "steps",
+        "repeats",
+        "agent_steps",
+        "numpy_steps",
+        "memory_steps",
+        "sweep_steps",
+        "sweep_agent_steps",
+        "repro_sample",
+        "repro_steps",
+    )
     for flag in counts:
         if getattr(args, flag) < 1:
             ap.error(f"--{flag.replace('_', '-')}={getattr(args, flag)} is not allowed: at least 1")
@@ -291,6 +423,7 @@ def main() -> int:
         os.sched_setaffinity(0, {min(os.sched_getaffinity(0))})  # one core, as the goals say
     t0 = time.perf_counter()
     warm_up()
+    warm_up_lanes()
     for search in ("grid", "all_pairs"):
         p = Params(n_agents=3, k=2)
         engine.run(initial_world(p), p, 2, neighbour_search=search)
@@ -318,10 +451,14 @@ def main() -> int:
     print(benchlog.markdown_table(sizes))
     memory, memory_data = memory_table(args)
     print(benchlog.markdown_table(memory))
+    sweeps, sweep_data = sweep_table(args)
+    print(benchlog.markdown_table(sweeps))
     repro, repro_data = reproduction_estimate(args, before)
     print(benchlog.markdown_table(repro))
 
     at = {(d["n_agents"], d["density"]): d["auto"] for d in size_data}
+    k20 = next(d for d in sweep_data if d["n_agents"] == 50 and d["k"] == args.k)
+    sweep_ratio = middle(k20["ratios"])
     n10k = max(at[(10_000, "paper density")], at[(10_000, "fixed arena")])
     goals = [
         ["goal", "target", "measured", "status"],
@@ -333,7 +470,13 @@ def main() -> int:
             status(n10k, GOAL_N10K),
         ],
         [
-            "full reproduction, 2 cores",
+            f"sweep N = 50, k = {args.k}, one core: multi-run engine / run by run",
+            f"{GOAL_SWEEP:.1f} x",
+            f"{sweep_ratio:.2f} x",
+            status(sweep_ratio, GOAL_SWEEP),
+        ],
+        [
+            "full reproduction, 2 cores (simulations, expected)",
             f"{GOAL_REPRO_S / 60:.0f} min",
             f"{repro_data['engine now']['wall_s'] / 60:.1f} min",
             status(GOAL_REPRO_S, repro_data["engine now"]["wall_s"]),
@@ -341,7 +484,7 @@ def main() -> int:
     ]
     print(benchlog.markdown_table(goals))
     if not args.no_save:
-        md = "\n\n".join(benchlog.markdown_table(t) for t in (goals, headline, sizes, memory, repro))
+        md = "\n\n".join(benchlog.markdown_table(t) for t in (goals, headline, sizes, memory, sweeps, repro))
         data = {
             "baseline": args.baseline,
             "k": args.k,
@@ -349,6 +492,7 @@ def main() -> int:
             "headline": {"steps": args.steps, "engine_rates": rates, "before_rates": old},
             "sizes": size_data,
             "memory": memory_data,
+            "sweeps": {"lanes": lanes.LANES, "rows": sweep_data},
             "reproduction": repro_data,
             "compile_or_load_s": compile_s,
             "grid_from_n": engine.GRID_FROM_N,

@@ -37,8 +37,8 @@ import benchlog
 import numpy as np
 from numpy.typing import NDArray
 
+from zswarm import wire
 from zswarm.core.state import initial_world
-from zswarm.net import wire
 from zswarm.params import Params
 from zswarm.sim import engine
 

@@ -1,14 +1,11 @@
 """zswarm: decentralised swarms that search for and track fast, evasive targets.
 
-The public API, importable from the top level:
-
-- `Params`, `ParamError`: one run's configuration, validated when built;
-- `run_one`, `RunResult`: one run of the batch simulator;
-- `NUMERICS_VERSION`: the version of the arithmetic that saved results carry.
-
-Names are loaded on first use, so `import zswarm` costs nothing: an agent
-process that only needs the core and the wire never imports the simulator's
-compiler.
+The public API, importable from the top level: `Params`, `ParamError`,
+`run_one`, `RunResult`, `NUMERICS_VERSION`, and the transport seam
+(`Transport`, `TransportFactory`, `QoS`, `Publisher`, `Closeable`);
+`zswarm.testing` holds the in-memory bus and swarm, a fake clock and message
+builders (docs/api.md). Names are loaded on first use, so `import zswarm`
+costs nothing: an agent process never imports the simulator's compiler.
 """
 
 from __future__ import annotations
@@ -16,7 +13,7 @@ from __future__ import annotations
 import importlib
 from typing import TYPE_CHECKING, Any
 
-__version__ = "0.1.0"
+from zswarm.version import __version__
 
 _PUBLIC = {
     "Params": "zswarm.params",
@@ -24,12 +21,30 @@ _PUBLIC = {
     "run_one": "zswarm.sim.runner",
     "RunResult": "zswarm.sim.runner",
     "NUMERICS_VERSION": "zswarm.core",
+    "Transport": "zswarm.net.transport",
+    "TransportFactory": "zswarm.net.transport",
+    "QoS": "zswarm.net.transport",
+    "Publisher": "zswarm.net.transport",
+    "Closeable": "zswarm.net.transport",
 }
 
-__all__ = ["NUMERICS_VERSION", "ParamError", "Params", "RunResult", "__version__", "run_one"]
+__all__ = [
+    "NUMERICS_VERSION",
+    "Closeable",
+    "ParamError",
+    "Params",
+    "Publisher",
+    "QoS",
+    "RunResult",
+    "Transport",
+    "TransportFactory",
+    "__version__",
+    "run_one",
+]
 
 if TYPE_CHECKING:
     from zswarm.core import NUMERICS_VERSION
+    from zswarm.net.transport import Closeable, Publisher, QoS, Transport, TransportFactory
     from zswarm.params import ParamError, Params
     from zswarm.sim.runner import RunResult, run_one
 

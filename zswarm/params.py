@@ -16,7 +16,9 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
+import json
 import math
+import re
 import tomllib
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -28,8 +30,17 @@ ShareMode = Literal["own", "relay"]
 SpeedLimit = Literal["clip", "normalise"]
 Placement = Literal["uniform", "centre"]
 ARRule = Literal["spec", "bounded"]
+Update = Literal["sync", "sequential"]
+EvasiveStart = Literal["coast", "waypoints"]
 
 MAX_STEPS = 10**12  # bound of T and of M
+
+# The strategies zswarm ships (`zswarm.core.strategy` loads them; a test
+# keeps the two lists equal). Any other strategy is a plug-in, named
+# "module:attr" (docs/strategy.md, "Your own strategy").
+STRATEGIES = ("paper", "cmommt", "levy")
+_DOTTED = r"[A-Za-z_][A-Za-z0-9_]*(\.[A-Za-z_][A-Za-z0-9_]*)*"
+_PLUGIN = re.compile(f"{_DOTTED}:{_DOTTED}")
 
 
 class ParamError(ValueError):
@@ -75,6 +86,35 @@ def read_text_file(path: str | Path, what: str) -> str:
         ) from None
 
 
+def check_output_file(path: str | Path, what: str) -> Path:
+    """A file a process will write (now or at its end), checked before it
+    starts: not a directory, in a directory that exists and where a file
+    can be made (tried: a probe file is made and removed). ConfigError
+    naming the file and what is wrong."""
+    import os  # only for the processes that write files
+
+    if str(path) == "":
+        raise ConfigError(f"{what}: an empty file name")
+    path = Path(path)
+    if path.is_dir():
+        raise ConfigError(f"{what} {path}: is a directory, not a file")
+    parent = path.parent
+    if parent.exists() and not parent.is_dir():
+        raise ConfigError(f"{what} {path}: {parent} is a file, not a directory")
+    if not parent.is_dir():
+        raise ConfigError(f"{what} {path}: the directory {parent} does not exist")
+    probe = parent / f".{path.name}.{os.getpid()}.probe"
+    try:
+        probe.open("xb").close()
+        probe.unlink()
+    except OSError as exc:
+        why = exc.strerror or str(exc)
+        raise ConfigError(f"{what} {path}: no file can be written in {parent}: {why}") from None
+    if path.exists() and not os.access(path, os.W_OK):
+        raise ConfigError(f"{what} {path}: the file exists and cannot be written (permission denied)")
+    return path
+
+
 def _p(default: Any, help: str, spec: str, flag: str | None = None) -> Any:
     return field(default=default, metadata={"help": help, "spec": spec, "flag": flag})
 
@@ -107,6 +147,11 @@ class Params:
     evasion: Evasion = _p(
         "coast", "evasive variant: coast (lineage) or literal (paper text)", "Target policies"
     )
+    evasive_start: EvasiveStart = _p(
+        "coast",
+        "evasive target before its first contact: coast (lineage) or waypoints (paper text)",
+        "Target policies",
+    )
     t_limit: int = _p(10, "contact count that triggers a dash", "Target policies")
     t_evade: int = _p(30, "length of a dash in steps", "Target policies")
     waypoint_radius: float = _p(1.5, "a waypoint closer than this is redrawn", "Target policies")
@@ -114,9 +159,20 @@ class Params:
     turn_limit: float = _p(180.0, "target turn limit in degrees per step (180 = instant)", "Target policies")
     share: ShareMode = _p("own", "own: share own sightings; relay: multi-hop", "Step 5")
     speed_limit: SpeedLimit = _p("clip", "clip the speed to v_a, or normalise it to v_a", "Step 8")
+    update: Update = _p(
+        "sync",
+        "sync: all decide from one snapshot, then move; sequential: one after another in id order, "
+        "each moved before the next decides (the authors' code)",
+        "One step",
+    )
     placement: Placement = _p("uniform", "initial agent placement", "World")
     centre_radius: float | None = _p(
         None, "radius of the centre cluster (placement=centre); default L/10", "World"
+    )
+    strategy: str = _p(
+        "paper",
+        f"the agents' decision (steps 4-8): {', '.join(STRATEGIES)}, or module:attr of a plug-in",
+        "Your own strategy",
     )
     steps: int = _p(100_000, "number of steps T", "World", "steps")
     seed: int = _p(0, "seed of every random stream", "Metrics")
@@ -177,6 +233,22 @@ class Params:
         )
         need(1 <= self.steps <= MAX_STEPS, "steps", f"an integer in [1, {MAX_STEPS:.0e}]")
         need(0 <= self.seed < 2**63, "seed", "an integer in [0, 2**63)")
+        need(
+            self.update == "sync" or self.strategy == "paper",
+            "update",
+            "sync with a strategy other than the paper's (its driver decides every agent from one snapshot)",
+        )
+
+    def require_sync(self, driver: str) -> None:
+        """Refuse `update = sequential` in a driver that moves the agents its
+        own way (a robot's body, the live swarm): there every agent decides
+        before any moves, and a sequential step would need N rounds a tick."""
+        if self.update != "sync":
+            raise ParamError(
+                f"update={self.update!r} is not allowed in {driver}: agents updated one after another "
+                'run in the simulator only (zswarm sim, sweep, reproduce); use update = "sync"',
+                "update",
+            )
 
     @property
     def radius(self) -> float:
@@ -190,7 +262,21 @@ class Params:
 
     def to_dict(self) -> dict[str, Any]:
         """Every parameter, resolved, JSON- and TOML-friendly."""
-        return dataclasses.asdict(self)
+        # Every field is a scalar (str, int, float or None): a plain copy is
+        # what dataclasses.asdict gives, without its deep copy of each value
+        # (a reproduction's plan keys tens of thousands of runs by it).
+        return {f.name: getattr(self, f.name) for f in _FIELDS}
+
+    def digest(self) -> str:
+        """A short digest of every parameter (16 hex digits of a BLAKE2b of
+        them as sorted JSON): equal for equal parameters, so processes
+        started apart can tell whether they run the same ones."""
+        try:  # the built-in module: hashlib would load OpenSSL, 3.5 MiB more in every agent
+            from _blake2 import blake2b
+        except ImportError:  # pragma: no cover - a Python built without it
+            from hashlib import blake2b
+        text = json.dumps(self.to_dict(), sort_keys=True, separators=(",", ":"))
+        return blake2b(text.encode(), digest_size=8).hexdigest()
 
     @classmethod
     def from_dict(cls, values: dict[str, Any], source: str = "parameters") -> Params:
@@ -226,6 +312,7 @@ def _allowed_values(tp: Any) -> tuple[str, ...] | None:
     return None
 
 
+_FIELDS = dataclasses.fields(Params)
 _FIELD_TYPES: dict[str, Any] = {}
 
 
@@ -237,15 +324,30 @@ def _field_type(f: dataclasses.Field[Any]) -> Any:
     return _FIELD_TYPES[f.name]
 
 
+_KINDS: dict[str, tuple[Any, tuple[str, ...] | None, bool]] = {}  # a field's type, choices, optional
+
+
 def _check_type(f: dataclasses.Field[Any], value: Any) -> None:
-    tp = _field_type(f)
-    choices = _allowed_values(tp)
-    optional = type(None) in get_args(tp)
+    known = _KINDS.get(f.name)
+    if known is None:  # worked out once a field: every Params checks every field
+        tp = _field_type(f)
+        known = _KINDS[f.name] = (tp, _allowed_values(tp), type(None) in get_args(tp))
+    tp, choices, optional = known
     if value is None and optional:
         return
     if choices is not None:
         if value not in choices:
             raise ParamError(f"{f.name}={value!r} is not allowed: one of {', '.join(choices)}")
+        return
+    if tp is str:
+        if not isinstance(value, str):
+            raise ParamError(f"{f.name}={value!r} is not allowed: a string is needed", f.name)
+        if f.name == "strategy" and value not in STRATEGIES and not _PLUGIN.fullmatch(value):
+            raise ParamError(
+                f"strategy={value!r} is not allowed: one of {', '.join(STRATEGIES)}, or module:attr"
+                " naming a plug-in (a module every process can import, and an object in it)",
+                f.name,
+            )
         return
     base = int if tp is int else float
     if isinstance(value, bool) or not isinstance(value, (int, float)):
@@ -272,14 +374,14 @@ def add_param_arguments(parser: argparse.ArgumentParser) -> None:
         if alias and alias != flag_name(f):
             names.append(f"--{alias}")
         choices = _allowed_values(tp)
-        kind: Any = str if choices else (int if tp is int else float)
+        kind: Any = str if choices or tp is str else (int if tp is int else float)
         group.add_argument(
             *names,
             dest=f.name,
             type=kind,
             choices=choices,
             default=None,
-            metavar=None if choices else f.name.upper(),
+            metavar=None if choices else ("NAME" if tp is str else f.name.upper()),
             help=f"{f.metadata['help']} (default {_default_text(f)})",
         )
 
@@ -318,3 +420,11 @@ def params_from_args(args: argparse.Namespace, **fixed: Any) -> Params:
         if exc.field == "k" and "k" not in given:  # k = 20 by default: N <= 20 needs the flag
             raise ParamError(f"{exc}; set it with --k", "k") from None
         raise
+
+
+def toml_text(params: Params) -> str:
+    """Params as flat TOML (every value is a finite number or a plain string)."""
+    lines = ["# Resolved parameters of this run; every process loads this file (--config)."]
+    for name, value in params.to_dict().items():
+        lines.append(f"{name} = {json.dumps(value) if isinstance(value, str) else repr(value)}")
+    return "\n".join(lines) + "\n"

@@ -11,7 +11,6 @@ from __future__ import annotations
 import json
 import os
 import signal
-import socket
 import subprocess
 import sys
 import time
@@ -22,14 +21,14 @@ from typing import Any
 
 import pytest
 import zenoh
+from helpers import param_args
+
+from zswarm import wire
+from zswarm.net import lifecycle
+from zswarm.params import Params
+from zswarm.testing import free_port as free_port  # the tests here take it from this module
 
 ROOT = Path(__file__).resolve().parents[2]
-
-
-def free_port() -> int:
-    with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as s:
-        s.bind(("127.0.0.1", 0))
-        return int(s.getsockname()[1])
 
 
 def zswarm_cmd(*args: str) -> list[str]:
@@ -58,14 +57,40 @@ def zenoh_conf(mode: str = "client", connect: Sequence[str] = ()) -> zenoh.Confi
     return conf
 
 
-def wait_for(pred: Callable[[], Any], timeout: float, what: str, poll: float = 0.02) -> Any:
+def answer_info(session: zenoh.Session, swarm: str, source: str, params: Params) -> zenoh.Queryable[None]:
+    """A stand-in process's answer to the Info question (`zswarm.net.agreement`):
+    the world admits an agent only once its Info says it runs the world's parameters."""
+    answer = lifecycle.info_answer(source, params)
+
+    def reply(query: zenoh.Query) -> None:
+        query.reply(query.key_expr, answer(b"")[0])
+        query.drop()  # the asker's get ends with it
+
+    return session.declare_queryable(wire.Keys(swarm).info(source), reply)
+
+
+def wait_for(
+    pred: Callable[[], Any],
+    timeout: float,
+    what: str,
+    poll: float = 0.02,
+    proc: subprocess.Popen[bytes] | None = None,
+    log: Callable[[], str] = lambda: "",
+) -> Any:
+    """`pred()` once true; an AssertionError after `timeout` seconds, or as soon
+    as `proc` (the process that would make it true) has exited, with `log()`."""
     end = time.monotonic() + timeout
     while time.monotonic() < end:
         value = pred()
         if value:
             return value
+        if proc is not None and proc.poll() is not None:
+            value = pred()  # what it did just before it exited
+            if value:
+                return value
+            raise AssertionError(f"waiting for {what}: its process exited {proc.returncode} first\n{log()}")
         time.sleep(poll)
-    raise AssertionError(f"timed out after {timeout} s waiting for {what}")
+    raise AssertionError(f"timed out after {timeout} s waiting for {what}\n{log()}")
 
 
 def read_jsonl(path: Path) -> list[dict[str, Any]]:
@@ -134,6 +159,31 @@ class Procs:
         path = self.dir / f"{name}.err"
         return path.read_text(errors="replace") if path.exists() else ""
 
+    def output(self, name: str) -> str:
+        """What the process has written so far: its stdout (what of it a pipe
+        holds now, without waiting) and its stderr."""
+        proc = self.procs[name]
+        out = b""
+        if proc.stdout is not None:
+            fd = proc.stdout.fileno()
+            os.set_blocking(fd, False)
+            try:
+                out = proc.stdout.read() or b""
+            except (BlockingIOError, ValueError):
+                out = b""
+            finally:
+                os.set_blocking(fd, True)
+        else:
+            path = self.dir / f"{name}.out"
+            out = path.read_bytes() if path.exists() else b""
+        return f"{name}'s stdout:\n{out.decode(errors='replace')}\n{name}'s stderr:\n{self.log(name)}"
+
+    def wait_for(
+        self, name: str, pred: Callable[[], Any], timeout: float, what: str, poll: float = 0.02
+    ) -> Any:
+        """`wait_for` on process `name`: fails at once, with its output, if it exits first."""
+        return wait_for(pred, timeout, what, poll, self.procs[name], lambda: self.output(name))
+
     def kill(self, name: str, sig: int = signal.SIGKILL) -> None:
         self.procs[name].send_signal(sig)
 
@@ -169,6 +219,11 @@ class Router:
 
 @pytest.fixture
 def router(procs: Procs, swarm: str) -> Router:
+    return start_router(procs, swarm)
+
+
+def start_router(procs: Procs, swarm: str) -> Router:
+    """`zswarm router` on a free loopback port, once it says it is ready."""
     port = free_port()
     endpoint = f"tcp/127.0.0.1:{port}"
     proc = procs.start("router", zswarm_cmd("router", "--listen", endpoint, "--swarm", swarm), stdout=True)
@@ -180,13 +235,6 @@ def router(procs: Procs, swarm: str) -> Router:
 
 def net_args(swarm: str, endpoint: str) -> list[str]:
     return ["--swarm", swarm, "--connect", endpoint]
-
-
-def param_args(params: dict[str, Any]) -> list[str]:
-    out = []
-    for name, value in params.items():
-        out += [f"--{name.replace('_', '-')}", str(value)]
-    return out
 
 
 class Swarm:
@@ -243,6 +291,10 @@ class Swarm:
     def last_t(self) -> int:
         tk = self.ticks()
         return int(tk[-1]["t"]) if tk else -1
+
+    def wait_tick(self, t: int, timeout: float) -> None:
+        """Until tick `t` is logged; fails at once if the world exits first."""
+        self.procs.wait_for("world", lambda: self.last_t() >= t, timeout, f"tick {t}")
 
     def wait_end(self, timeout: float) -> dict[str, Any]:
         code = self.procs.wait("world", timeout)

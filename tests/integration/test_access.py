@@ -21,12 +21,13 @@ import numpy as np
 import pytest
 import zenoh
 
+from zswarm import testing, wire
 from zswarm.core.state import initial_world
-from zswarm.net import acl, wire
 from zswarm.params import Params
+from zswarm.security import acl
 from zswarm.sim import engine
 
-from .conftest import Procs, free_port, param_args, read_jsonl, ticks, zenoh_conf, zswarm_cmd
+from .conftest import Procs, free_port, param_args, read_jsonl, ticks, wait_for, zenoh_conf, zswarm_cmd
 
 pytestmark = pytest.mark.integration
 
@@ -76,7 +77,9 @@ def cfg(tmp_path: Path, swarm: str) -> dict[str, Path]:
     return {n: out / ("users.txt" if n == "users" else f"{n}.json5") for n in names}
 
 
-@pytest.mark.parametrize("hub", [False, True], ids=["direct", "hub"])
+@pytest.mark.parametrize(
+    "hub", [False, pytest.param(True, marks=pytest.mark.slow)], ids=["direct", "hub"]
+)  # through the hub: the slow set's
 def test_the_rules_let_world_monitor_and_agents_run_a_lockstep_swarm(
     procs: Procs, swarm: str, cfg: dict[str, Path], tmp_path: Path, hub: bool
 ) -> None:
@@ -129,17 +132,16 @@ def test_the_rules_let_world_monitor_and_agents_run_a_lockstep_swarm(
 
 
 def state(i: int, t: int) -> bytes:
-    none = (0.0, 0.0, wire.NONE_STAMP)
-    return wire.State(t=t, id=i, x=(1.0, 2.0), a_r=2.0, s=False, own=none, offer=none).encode()
+    return testing.state(i, t, (1.0, 2.0), a_r=2.0, s=False, own=testing.EMPTY, offer=testing.EMPTY).encode()
 
 
 def cmd(i: int, t: int) -> bytes:
-    return wire.Cmd(t=t, id=i, v=(0.05, 0.0), s=False).encode()
+    return testing.cmd(i, t, (0.05, 0.0), s=False).encode()
 
 
 def obs(i: int, t: int) -> bytes:
-    return wire.Obs(t=t, id=i, x=(3.0, 3.0), targets=(), roster=(0, 1, 2), joined=False, lockstep=True,
-                    wait=0.5).encode()  # fmt: skip
+    return testing.obs(i, t, x=(3.0, 3.0), targets=(), roster=(0, 1, 2), joined=False, lockstep=True,
+                       wait=0.5).encode()  # fmt: skip
 
 
 def test_an_agent_cannot_write_another_agents_keys_and_a_wrong_password_is_refused(
@@ -166,7 +168,11 @@ def test_an_agent_cannot_write_another_agents_keys_and_a_wrong_password_is_refus
         session_as(endpoint, "monitor", pw["monitor"]) as monitor,
     ):
         held: list[object] = [a0.liveliness().declare_token(keys.agent_alive(0))]
-        time.sleep(0.3)  # so the world's subscriber gets agent 0's token from its history
+
+        def token_known() -> bool:  # so the world's subscriber gets agent 0's token from its history
+            return any(r.ok is not None for r in monitor.liveliness().get(keys.agent_alive(0), timeout=1.0))
+
+        wait_for(token_known, 10, "agent 0's token at the router")
         held += [
             a0.declare_subscriber(keys.all_states, data("agent0"), allowed_origin=remote),
             world.declare_subscriber(keys.all_cmds, data("world"), allowed_origin=remote),
@@ -235,7 +241,12 @@ def test_an_agent_cannot_write_another_agents_keys_and_a_wrong_password_is_refus
         answers = ((a1, "agent/1", b"agent1"), (a1, "agent/2", b"forged"), (world, "world", b"world"))
         for who, source, text in answers:
             held.append(who.declare_queryable(keys.info(source), answer(keys.info(source), text)))
-        time.sleep(0.3)
+
+        def answered() -> set[bytes]:
+            replies = monitor.get(keys.all_info, timeout=2.0)
+            return {r.ok.payload.to_bytes() for r in replies if r.ok is not None}
+
+        wait_for(lambda: {b"agent1", b"world"} <= answered(), 10, "the queryables at the router")
         infos = {r.ok.payload.to_bytes() for r in monitor.get(keys.all_info, timeout=2.0) if r.ok is not None}
         assert {b"agent1", b"world"} <= infos and b"forged" not in infos, infos
         # ... and lists the swarm's tokens: agent 0's, not the one agent 1 forged.

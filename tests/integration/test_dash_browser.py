@@ -4,10 +4,13 @@ page opened in headless Chromium (the Debian `chromium` package, driven by
 playwright through its executable path: no browser download).
 
 It checks that every agent and the target are drawn, that the numbers move
-with the ticks, that a clicked agent's neighbours are the strategy's k
-nearest (docs/strategy.md, Step 4) as zswarm.dash.frames computes them,
-that the kill button kills an agent through `up` (it leaves the page's
-alive count and its events reach the timeline), and saves a screenshot
+with the ticks, that the charts have axes with labels and ticks (read off a
+screenshot), show the values under the pointer and zoom, that the agent
+under the pointer is named, that the search box selects an agent, that a
+clicked agent's neighbours are the strategy's k nearest (docs/strategy.md,
+Step 4) as zswarm.dash.frames computes them, that the kill button kills an
+agent through `up` (it leaves the page's alive count and its events reach
+the timeline), and saves a screenshot
 (in the test's directory; with ZSWARM_DOCS_SCREENSHOT=1 also as
 docs/img/dashboard.png, taken with ZSWARM_DASH_AGENTS=30).
 """
@@ -24,7 +27,7 @@ from typing import Any
 
 import pytest
 
-from tests.integration.conftest import ROOT, Procs, free_port, param_args, wait_for, zswarm_cmd
+from tests.integration.conftest import ROOT, Procs, free_port, param_args, zswarm_cmd
 
 pytest.importorskip("aiohttp", reason="the dashboard needs aiohttp (pip install -e '.[dash]')")
 sync_api = pytest.importorskip("playwright.sync_api", reason="needs playwright (pip install playwright)")
@@ -89,7 +92,7 @@ def test_dashboard_in_headless_chromium(procs: Procs, swarm: str, tmp_path: Path
     ]
     procs.start("up", zswarm_cmd(*up, "--swarm", swarm))
     # up writes its control endpoint once every process is started.
-    wait_for(lambda: (run_dir / "control.json").exists(), 120, "zswarm up to start its processes")
+    procs.wait_for("up", lambda: (run_dir / "control.json").exists(), 120, "zswarm up to start its processes")
     url = start_dash(procs, run_dir, endpoint, swarm)
 
     with chromium_page(tmp_path) as (page, errors):
@@ -125,6 +128,8 @@ def test_dashboard_in_headless_chromium(procs: Procs, swarm: str, tmp_path: Path
                                timeout=30_000)  # fmt: skip
         assert "agent 2 at" in page.inner_text("#selection")
 
+        check_charts_hover_and_search(page, tmp_path)
+
         # The kill button kills an agent through up: it leaves the count, and the timeline says so.
         victim = N - 1
         page.fill("#fault-agent", str(victim))
@@ -154,13 +159,93 @@ def test_dashboard_in_headless_chromium(procs: Procs, swarm: str, tmp_path: Path
         assert errors == [], errors
 
 
+def dark(pixels: Any) -> Any:
+    """Where a screenshot (H x W x 3 or 4) is drawn in dark ink: text, ticks, axes."""
+    return pixels[:, :, :3].max(axis=2) < 110
+
+
+def check_charts_hover_and_search(page: Any, tmp_path: Path) -> None:
+    """The charts have axes with labels and ticks, show values under the pointer and zoom; the arena
+    names the agent under the pointer; the search box selects an agent; the favicon is served."""
+    imageio = pytest.importorskip("imageio.v2")
+    page.wait_for_function(
+        "dashCharts.metrics !== null && dashCharts.metrics.data[0].length > 5", timeout=30_000
+    )
+    chart = page.locator("#plot-metrics canvas").first
+    shot = tmp_path / "chart.png"
+    chart.screenshot(path=str(shot))
+    ink = dark(imageio.imread(shot))
+    h = ink.shape[0]
+    # The y axis's label (rotated, at the far left) and its tick values; the x axis's below the plot.
+    assert ink[:, :16].sum() > 30, "no y-axis label drawn"
+    assert ink[:, 16:48].sum() > 20, "no y-axis tick values drawn"
+    assert ink[h - 18 :, 60:].sum() > 30, "no x-axis label drawn"
+    assert ink[h - 48 : h - 18, 60:].sum() > 60, "no x-axis tick values drawn"
+    assert page.evaluate("dashCharts.metrics.axes.map(a => a.label)") == ["tick", "Xi, Theta"]
+    assert page.evaluate("dashCharts.load.axes.map(a => a.label)") == ["tick", "agents alive", "tick (ms)"]
+
+    # Hovering the chart shows each series' value there in its legend.
+    box = chart.bounding_box()
+    assert box is not None
+    page.mouse.move(box["x"] + box["width"] * 0.6, box["y"] + box["height"] * 0.4)
+    values = "[...document.querySelectorAll('#plot-metrics .u-legend .u-value')].map(e => e.textContent)"
+    page.wait_for_function(f"{values}[1] !== '-' && {values}[1] !== '--'", timeout=10_000)
+    got = page.evaluate(values)
+    assert got[0].isdigit() and all(0.0 <= float(v) <= 1.0 for v in got[1:3]), got
+
+    # Dragging across the chart zooms in on the ticks dragged over; a double-click zooms out.
+    span = "(s => s.max - s.min)(dashCharts.metrics.scales.x)"
+    before = page.evaluate(span)
+    page.mouse.move(box["x"] + box["width"] * 0.3, box["y"] + box["height"] * 0.5)
+    page.mouse.down()
+    page.mouse.move(box["x"] + box["width"] * 0.55, box["y"] + box["height"] * 0.5, steps=5)
+    page.mouse.up()
+    assert page.evaluate("dashCharts.zoomed") and page.evaluate(span) < 0.5 * before
+    page.mouse.dblclick(box["x"] + box["width"] * 0.5, box["y"] + box["height"] * 0.5)
+    assert not page.evaluate("dashCharts.zoomed")
+
+    # The agent under the pointer is named beside it. Frames keep coming while
+    # the pointer moves (many, on a loaded machine), so the agent may have left
+    # the spot by the time the pointer is there: then point again, at the newest.
+    arena = page.locator("#arena").bounding_box()
+    assert arena is not None
+    for _ in range(20):
+        f = frame_from_json(page.evaluate("dash.frame"))
+        scale = arena["width"] / f.arena
+        q = len(f.ids) // 2
+        (x0, x1), wanted = f.x[q], f.ids[q]
+        page.mouse.move(arena["x"] + 1, arena["y"] + 1)
+        page.mouse.move(arena["x"] + x0 * scale, arena["y"] + arena["height"] - x1 * scale)
+        if page.evaluate("!document.getElementById('arena-tip').hidden"):
+            break
+    else:
+        raise AssertionError("no tip beside the agent pointed at, in 20 tries")
+    hovered = page.evaluate("dash.hovered")
+    assert page.inner_text("#arena-tip").startswith(f"agent {hovered}: ")
+    # The agent pointed at, unless it moved off by the frame that came since (agents move little a tick).
+    assert hovered in f.ids and (hovered == wanted or page.evaluate("dash.frame.t") > f.t)
+    page.screenshot(path=str(tmp_path / "hover.png"), full_page=True)
+
+    # The search box selects an agent by id, and says when there is none.
+    page.fill("#find-agent", str(f.ids[0]))
+    page.press("#find-agent", "Enter")
+    page.wait_for_function(f"dash.selected === {f.ids[0]}", timeout=10_000)
+    page.fill("#find-agent", "9999")
+    page.press("#find-agent", "Enter")
+    assert page.inner_text("#find-reply") == "agent 9999 is not alive"
+    page.fill("#find-agent", "")
+    page.press("#find-agent", "Enter")
+    assert page.inner_text("#find-reply") == ""
+    assert page.evaluate("fetch('/favicon.ico').then(r => r.status)") == 200
+
+
 def write_recording(path: Path, ticks: Sequence[int]) -> None:
     """A recording of three agents holding only `ticks`, as a recorder that missed some writes it."""
     foxglove = pytest.importorskip(
         "foxglove", reason="recording needs foxglove-sdk (pip install -e '.[record]')"
     )
     pytest.importorskip("mcap")
-    from zswarm.net import wire
+    from zswarm import testing, wire
     from zswarm.params import Params
     from zswarm.record.builder import FrameBuilder
     from zswarm.record.command import Recorder, metadata
@@ -173,8 +258,8 @@ def write_recording(path: Path, ticks: Sequence[int]) -> None:
         writer.write_metadata(METADATA, metadata(params, "replay", control=False))
         recorder = Recorder(Channels(context, raw=True), FrameBuilder(params, "replay"))
         for q, t in enumerate(ticks):
-            tick = wire.Tick(
-                t=t, ids=(0, 1, 2), x=(1.0, 1.0, 2.0, 2.0, 3.0 + t / 100, 3.0), s=(t % 2 == 0, False, True),
+            tick = testing.tick(
+                t, ids=(0, 1, 2), x=(1.0, 1.0, 2.0, 2.0, 3.0 + t / 100, 3.0), s=(t % 2 == 0, False, True),
                 y=(5.0, 5.0), covered=(True,), engaged=1, covered_sum=t + 1, engaged_sum=t + 1, steps=t + 1,
                 late=(), duration=0.002, lockstep=True, final=t == ticks[-1], dropped={},
             )  # fmt: skip

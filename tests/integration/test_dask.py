@@ -32,6 +32,7 @@ from zswarm import cli
 from zswarm.params import ParamError, Params
 from zswarm.repro import command, plots
 from zswarm.sim import executors, sweep
+from zswarm.testing import free_port
 
 from .conftest import terminate
 
@@ -39,15 +40,11 @@ SAME = ("params", "seed", "xi", "theta", "covered", "engaged", "numerics", "poin
 SWEEP = ["--grid", "k=2,4", "--grid", "policy=evasive,nonevasive", "--seeds", "2",
          "--steps", "400", "--agents", "10", "--quiet"]  # fmt: skip
 SWEEP_RUNS = 8
-# runs long enough to be caught in the middle (a fraction of a second each)
-LONG = ["--grid", "k=2:9", "--steps", "60000", "--agents", "30", "--quiet"]
-LONG_RUNS = 8
-
-
-def free_port() -> int:
-    with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as s:
-        s.bind(("127.0.0.1", 0))
-        return int(s.getsockname()[1])
+# runs long enough to be caught in the middle (a fraction of a second each),
+# in six blocks of the multi-run engine (8 runs a block, one task each), so
+# that every one of three workers gets some
+LONG = ["--grid", "k=2:9", "--seeds", "6", "--steps", "60000", "--agents", "30", "--quiet"]
+LONG_RUNS = 48
 
 
 def lines(path: Path) -> list[dict[str, Any]]:
@@ -217,25 +214,31 @@ def start_sweep(out: Path, address: str, grid: list[str] = LONG) -> subprocess.P
 
 
 @pytest.mark.integration
+@pytest.mark.slow  # the slow set's; the default run keeps test_repro_interrupt's local Ctrl-C
 def test_ctrl_c_stops_the_cluster_too_and_the_same_command_resumes(cluster: Cluster, tmp_path: Path) -> None:
     from distributed import Client
 
     out = tmp_path / "runs.jsonl"
-    many = ["--grid", "k=2:25", *LONG[2:]]  # enough runs left when the signal comes
+    # 72 runs in nine blocks of eight on two workers, a block a second or
+    # more: blocks left to run when the signal comes after the first results,
+    # even if a loaded machine delays this test's look at the file.
+    many = ["--grid", "k=2:25", "--seeds", "3", *LONG[4:]]
     sweeper = start_sweep(out, cluster.address, many)
     try:
         end = time.monotonic() + 120
         while (not out.exists() or out.read_text().count("\n") < 2) and time.monotonic() < end:
             time.sleep(0.05)
+        at_signal = out.read_text().count("\n") if out.exists() else 0
         sweeper.send_signal(signal.SIGINT)
         _, err = sweeper.communicate(timeout=60)
     finally:
         if sweeper.poll() is None:
             sweeper.kill()
             sweeper.wait()
-    assert sweeper.returncode == 130, err.decode()
+    seen = f"{at_signal} runs saved when the signal was sent, {len(lines(out))} at the end: {err.decode()}"
+    assert sweeper.returncode == 130, seen
     before = out.read_text()
-    assert 2 <= len(lines(out)) < 24
+    assert 2 <= len(lines(out)) < 72
 
     def queued(dask_scheduler: Any) -> int:
         return len(dask_scheduler.tasks)
@@ -251,7 +254,7 @@ def test_ctrl_c_stops_the_cluster_too_and_the_same_command_resumes(cluster: Clus
     )  # fmt: skip
     assert again.returncode == 0, again.stderr
     assert out.read_text().startswith(before)  # the saved runs kept, not run again
-    assert len({r["seed"] for r in lines(out)}) == len(lines(out)) == 24
+    assert len({r["seed"] for r in lines(out)}) == len(lines(out)) == 72
 
 
 @pytest.mark.integration
@@ -282,7 +285,7 @@ def test_workers_with_other_code_are_refused_before_anything_runs(
     tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
     preload = tmp_path / "other_zswarm.py"  # a worker whose zswarm says another version
-    preload.write_text('import zswarm\n\nzswarm.__version__ = "0.0.0+other"\n')
+    preload.write_text('import zswarm.version\n\nzswarm.version.__version__ = "0.0.0+other"\n')
     c = Cluster(tmp_path)
     try:
         c.start(1, "--preload", str(preload))

@@ -95,6 +95,6 @@ def test_a_lockstep_run_with_kills_and_a_restart_equals_the_simulator(
     assert not [e for e in events if e["event"] == "hold_timeout"]
     world_log = (run_dir / "world.log").read_text()
     assert "tick 40: holding for the fault plan's membership: agent(s) 1,4 to leave" in world_log
-    assert json.loads((run_dir / "membership.json").read_text()) == members.to_list(), (
+    assert json.loads((run_dir / "membership.json").read_text())["outages"] == members.to_list(), (
         "up's is the simulator's"
     )

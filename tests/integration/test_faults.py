@@ -20,8 +20,8 @@ from typing import Any
 import pytest
 import zenoh
 
-from zswarm.faults import netns
-from zswarm.net import wire
+from zswarm import wire
+from zswarm.launch import netns
 from zswarm.net.zenoh_transport import ZenohTransport
 
 from .conftest import (
@@ -131,7 +131,7 @@ def state(pid: int) -> str:
 
 
 def fault(run_dir: Path, *argv: str) -> subprocess.CompletedProcess[str]:
-    cmd = [sys.executable, "-m", "zswarm.faults.command", str(run_dir), *argv]
+    cmd = [sys.executable, "-m", "zswarm.launch.fault_command", str(run_dir), *argv]
     return subprocess.run(cmd, capture_output=True, text=True, timeout=60, env=child_env())
 
 
@@ -160,7 +160,7 @@ def test_process_faults_supervision_and_live_faults_on_one_swarm(
     up = procs.start(
         "up", up_cmd(run_dir, swarm, endpoint, "--pace", "40", "--faults", str(plan)), stdout=True
     )
-    wait_for(lambda: len(ticks(read_jsonl(run_dir / "monitor.jsonl"))) >= 10, 60, "10 ticks")
+    procs.wait_for("up", lambda: len(ticks(read_jsonl(run_dir / "monitor.jsonl"))) >= 10, 60, "10 ticks")
     log = open_log()  # before tick 100, when the plan's faults begin
     first = pids_of(run_dir)
 
@@ -228,7 +228,7 @@ def test_a_killed_up_leaves_no_process_behind(procs: Procs, tmp_path: Path, swar
         if extra else set()  # fmt: skip
     up = procs.start("up", up_cmd(run_dir, swarm, f"tcp/127.0.0.1:{free_port()}", "--pace", "40", *extra))
     if when == "mid-run":
-        wait_for(lambda: len(ticks(read_jsonl(run_dir / "monitor.jsonl"))) >= 20, 60, "20 ticks")
+        procs.wait_for("up", lambda: len(ticks(read_jsonl(run_dir / "monitor.jsonl"))) >= 20, 60, "20 ticks")
     else:
         assert isinstance(when, float)
         time.sleep(when)
@@ -291,6 +291,8 @@ def test_a_transport_clears_the_linger_zenoh_sets_on_its_links() -> None:
         router.close()
 
 
+# slow: the default run keeps network namespaces in test_hosts.py
+@pytest.mark.slow
 @pytest.mark.skipif(NO_NETNS is not None, reason=str(NO_NETNS))
 def test_network_faults_on_agents_in_namespaces(
     procs: Procs, tmp_path: Path, swarm: str, event_log: tuple[str, Callable[[], EventLog]]
@@ -305,7 +307,7 @@ def test_network_faults_on_agents_in_namespaces(
     up = procs.start("up", up_cmd(run_dir, swarm, endpoint, "--pace", "20", "--netns", "all", "--faults",
                                   str(plan), "--deadline", str(DEADLINE_S), "--lease-ms",
                                   str(int(LEASE_S * 1000))), stdout=True)  # fmt: skip
-    wait_for(lambda: (run_dir / "control.json").exists(), 60, "up to start")
+    procs.wait_for("up", lambda: (run_dir / "control.json").exists(), 60, "up to start")
     log = open_log()
     log.wait("fault_partition", "agents", timeout=60, group="0,1")
     # cut off for real: both ends of their links lose the carrier, and the agents lose the swarm

@@ -9,6 +9,7 @@ import queue
 import signal
 import subprocess
 import sys
+import threading
 import time
 from dataclasses import replace
 from pathlib import Path
@@ -16,7 +17,8 @@ from pathlib import Path
 import pytest
 import zenoh
 
-from zswarm.net import up, wire
+from zswarm import wire
+from zswarm.params import toml_text
 from zswarm.repro import robots
 from zswarm.repro.robots import RobotSetup
 
@@ -32,14 +34,18 @@ def test_hardware_mode_ticks_carry_the_reported_poses_and_sigterm_stops_the_body
 ) -> None:
     params = SETUP.params(memory=True, seed=3)
     config = tmp_path / "params.toml"
-    config.write_text(up.toml_text(params))
+    config.write_text(toml_text(params))
     common = ["--config", str(config), "--swarm", swarm, "--connect", router.endpoint]
     keys = wire.Keys(swarm)
     poses: queue.SimpleQueue[wire.Pose] = queue.SimpleQueue()
+    stopped = threading.Event()  # agent 0's last Pose, which says its body stopped, has arrived
 
     def on_pose(s: zenoh.Sample) -> None:
         i = keys.agent_id(str(s.key_expr), "pose")
-        poses.put(wire.decode_pose(s.payload.to_bytes(), i, params.arena, params.n_agents))
+        pose = wire.decode_pose(s.payload.to_bytes(), i, params.arena, params.n_agents)
+        poses.put(pose)
+        if pose.id == 0 and pose.stopped:
+            stopped.set()
 
     log = tmp_path / "monitor.jsonl"
     with zenoh.open(zenoh_conf("client", [router.endpoint])) as session:
@@ -49,10 +55,10 @@ def test_hardware_mode_ticks_carry_the_reported_poses_and_sigterm_stops_the_body
         procs.start("world", zswarm_cmd("world", "--hardware", "--wait-monitor", "--pace", "20", *common))
         for i in range(params.n_agents):
             procs.start(f"agent{i}", zswarm_cmd("agent", "--id", str(i), "--body", "diffdrive", *common))
-        wait_for(lambda: len(ticks(read_jsonl(log))) >= 30, 60, "30 ticks in hardware mode")
+        procs.wait_for("world", lambda: len(ticks(read_jsonl(log))) >= 30, 60, "30 ticks in hardware mode")
         procs.kill("agent0", signal.SIGTERM)
         assert procs.wait("agent0", 10) == 128 + signal.SIGTERM  # the shell's SystemExit
-        time.sleep(0.5)
+        wait_for(stopped.is_set, 10, "agent 0's last pose")
         sub.undeclare()
     seen: dict[tuple[int, int], list[wire.Pose]] = {}
     while not poses.empty():
@@ -81,13 +87,16 @@ def test_hardware_mode_ticks_carry_the_reported_poses_and_sigterm_stops_the_body
     assert last.stopped and last.v == (0.0, 0.0)
 
 
+# slow: the default run keeps hardware mode's processes (above) and the experiment in process
+@pytest.mark.slow
 def test_the_robot_experiment_runs_as_processes_from_its_launch_file(tmp_path: Path) -> None:
     """A short run per condition (the full table: docs/hardware.md), equal
     to the in-process experiment's runs of the same seeds."""
     plan = ROOT / "deploy/examples/robots-hardware.toml"
     argv = ["--plan", str(plan), "--runs", "1", "--duration-s", "45", "--base-seed", "5"]
     done = subprocess.run(
-        [sys.executable, "-m", "zswarm.body.experiment", *argv, "--compare", "--run-dir", str(tmp_path)],
+        [sys.executable, "-m", "zswarm.repro.robot_processes", *argv, "--compare",
+         "--run-dir", str(tmp_path)],
         capture_output=True, text=True, timeout=240, env=child_env(), cwd=tmp_path,
     )  # fmt: skip
     assert done.returncode == 0, done.stdout + done.stderr

@@ -23,7 +23,7 @@ from typing import Any
 
 import pytest
 
-from zswarm.faults import netns
+from zswarm.launch import netns
 
 from .conftest import Procs, read_jsonl, ticks, wait_for, zswarm_cmd
 
@@ -112,6 +112,7 @@ def plan_text(m: Machines, swarm: str, mode: str) -> str:
     return f"""
 swarm = "{swarm}"
 mode = "{mode}"
+secure = false
 lease_ms = {LEASE_MS}
 [params]
 n_agents = 6
@@ -139,7 +140,8 @@ def events(log: Path, kind: str, subjects: set[str], after: str | None = None) -
     return [r for r in records if r.get("event") == kind and r.get("subject") in subjects]
 
 
-@pytest.mark.parametrize("mode", ["routed", "peer"])
+# peer: the slow set's (the default run keeps the routed robot cut off)
+@pytest.mark.parametrize("mode", ["routed", pytest.param("peer", marks=pytest.mark.slow)])
 def test_a_robot_cut_off_leaves_within_the_lease_and_rejoins_when_healed(
     procs: Procs, tmp_path: Path, swarm: str, machines: Machines, mode: str
 ) -> None:

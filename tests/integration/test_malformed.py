@@ -11,8 +11,8 @@ import numpy as np
 import pytest
 import zenoh
 
+from zswarm import testing, wire
 from zswarm.core.state import initial_world
-from zswarm.net import wire
 from zswarm.params import Params
 from zswarm.sim import engine
 
@@ -36,7 +36,7 @@ def bad_state(**kw: object) -> bytes:
     fields = dict(t=60, id=1, x=(1.0, 2.0), a_r=2.0, s=False, own=(0.0, 0.0, wire.NONE_STAMP),
                   offer=(0.0, 0.0, wire.NONE_STAMP))  # fmt: skip
     fields.update(kw)
-    return wire.State(**fields).encode()  # type: ignore[arg-type]
+    return testing.state(**fields).encode()  # type: ignore[arg-type]
 
 
 def started(
@@ -48,7 +48,7 @@ def started(
     assert ref.trace is not None
     sw = make_swarm(RUN)
     sw.start(world_args=["--pace", "100"], monitor_args=["--positions"], hub=hub)
-    wait_for(lambda: sw.last_t() >= 50, 30, "tick 50")
+    sw.wait_tick(50, 30)
     return params, ref, sw
 
 

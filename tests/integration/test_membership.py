@@ -20,11 +20,13 @@ def alive_at_least_since(sw: Swarm, n: int, since: int) -> dict[str, Any] | None
     return next((r for r in sw.ticks() if r["t"] > since and r["alive"] == n), None)
 
 
-@pytest.mark.parametrize("hub", [False, True], ids=["direct", "hub"])
+@pytest.mark.parametrize(
+    "hub", [pytest.param(False, marks=pytest.mark.slow), True], ids=["direct", "hub"]
+)  # direct: the slow set's
 def test_killed_agent_leaves_within_100ms_and_a_restart_rejoins(make_swarm, hub: bool) -> None:  # type: ignore[no-untyped-def]
     sw: Swarm = make_swarm({**SMALL, "steps": 600})
     sw.start(world_args=["--pace", "100"], hub=hub)
-    wait_for(lambda: sw.last_t() >= 100, 30, "tick 100")
+    sw.wait_tick(100, 30)
 
     sw.procs.kill("agent2", signal.SIGKILL)
     killed_at = sw.last_t()
@@ -53,7 +55,7 @@ def test_killed_agent_leaves_within_100ms_and_a_restart_rejoins(make_swarm, hub:
 def test_a_killed_hub_slows_the_swarm_but_agents_read_directly_and_it_finishes(make_swarm) -> None:  # type: ignore[no-untyped-def]
     sw: Swarm = make_swarm({**SMALL, "steps": 400})
     sw.start(world_args=["--pace", "100"], hub=True)
-    wait_for(lambda: sw.last_t() >= 100, 30, "tick 100")
+    sw.wait_tick(100, 30)
     sw.procs.kill("hub", signal.SIGKILL)
     killed_at = sw.last_t()
     summary = sw.wait_end(timeout=30)
@@ -71,7 +73,7 @@ def test_a_killed_hub_slows_the_swarm_but_agents_read_directly_and_it_finishes(m
 def test_frozen_agent_leaves_within_the_lease_and_rejoins_when_resumed(make_swarm) -> None:  # type: ignore[no-untyped-def]
     sw: Swarm = make_swarm({**SMALL, "steps": 100000})
     sw.start(world_args=["--pace", "100"])
-    wait_for(lambda: sw.last_t() >= 50, 30, "tick 50")
+    sw.wait_tick(50, 30)
 
     sw.procs.kill("agent1", signal.SIGSTOP)
     frozen_at, t0 = sw.last_t(), time.monotonic()
@@ -89,7 +91,7 @@ def test_frozen_agent_leaves_within_the_lease_and_rejoins_when_resumed(make_swar
 def test_realtime_logs_late_ticks_of_a_frozen_agent_and_keeps_its_rate(make_swarm) -> None:  # type: ignore[no-untyped-def]
     sw: Swarm = make_swarm({"n_agents": 3, "k": 2, "steps": 100000})
     sw.start(world_args=["--rate", "20"])
-    wait_for(lambda: sw.last_t() >= 20, 30, "tick 20")
+    sw.wait_tick(20, 30)
     sw.procs.kill("agent1", signal.SIGSTOP)
     frozen_at = sw.last_t()
     try:

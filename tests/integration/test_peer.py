@@ -19,7 +19,7 @@ from zswarm.core.state import initial_world
 from zswarm.params import Params
 from zswarm.sim import engine
 
-from .conftest import ROOT, Procs, free_port, read_jsonl, ticks, wait_for, zswarm_cmd
+from .conftest import ROOT, Procs, free_port, read_jsonl, ticks, zswarm_cmd
 
 pytestmark = pytest.mark.integration
 
@@ -135,13 +135,15 @@ def test_a_peer_swarm_with_no_router_matches_the_simulator(procs: Procs, tmp_pat
     assert_parity(run_dir)
 
 
+# slow: the default run keeps a peer swarm's parity (above)
+@pytest.mark.slow
 def test_a_peer_swarm_carries_on_when_its_router_is_killed(procs: Procs, tmp_path: Path, swarm: str) -> None:
     plan = tmp_path / "peer.toml"
     plan.write_text(peer_plan(swarm, free_port(), ["--pace", "40", *PATIENT]))
     run_dir = tmp_path / "run"
     argv = zswarm_cmd("up", "--plan", str(plan), "--run-dir", str(run_dir), "--quiet", "--restart", "never")
     up = procs.start("up", argv, stdout=True)
-    wait_for(lambda: len(ticks(read_jsonl(run_dir / "monitor.jsonl"))) >= 60, 90, "60 ticks")
+    procs.wait_for("up", lambda: len(ticks(read_jsonl(run_dir / "monitor.jsonl"))) >= 60, 90, "60 ticks")
     pid = next(
         p["pid"] for p in json.loads((run_dir / "processes.json").read_text()) if p["name"] == "router"
     )

@@ -14,10 +14,10 @@ import time
 import pytest
 import zenoh
 
-from zswarm.net import wire
+from zswarm import wire
 from zswarm.params import Params
 
-from .conftest import Procs, Router, net_args, param_args, zenoh_conf, zswarm_cmd
+from .conftest import Procs, Router, answer_info, net_args, param_args, zenoh_conf, zswarm_cmd
 
 pytestmark = pytest.mark.integration
 
@@ -48,6 +48,7 @@ def test_a_late_command_applies_at_the_next_tick_and_an_older_one_never(
         ]
         pub = session.declare_publisher(keys.cmd(0), congestion_control=zenoh.CongestionControl.BLOCK,
                                         priority=zenoh.Priority.INTERACTIVE_HIGH)  # fmt: skip
+        held.append(answer_info(session, swarm, "agent/0", params))  # the world admits only one that agrees
         held.append(session.liveliness().declare_token(keys.agent_alive(0)))  # the world starts now
         v: dict[str, tuple[float, float]] = {}
 

@@ -43,9 +43,11 @@ pytestmark = pytest.mark.integration
 Capture = pytest.CaptureFixture[str]
 
 # A small arena, so that targets are found and tracking states change.
-PARAMS = {"n_agents": 4, "k": 2, "memory": 20, "arena": 8.0, "policy": "evasive", "steps": 600, "seed": 5}
+PARAMS = {"n_agents": 4, "k": 2, "memory": 20, "arena": 8.0, "policy": "evasive", "steps": 1000, "seed": 5}
 SUBPROTOCOLS = ["foxglove.websocket.v1", "foxglove.sdk.v1"]
-PACE = 40.0  # ticks a second: the run lasts about 15 s, time for the live checks
+# Ticks a second: the run lasts 25 s, time for the live checks (under 20 s on
+# a loaded 2-core machine; each says so, Live.running, if the run ended first).
+PACE = 40.0
 
 # A module's configure/run in a process of its own (cli.py does not list these commands here).
 RUN = (
@@ -173,9 +175,87 @@ def test_top_shows_every_process_with_its_tick_and_cpu(live: Live, capsys: Captu
     for name in ("router", "world", "monitor", "agent/0", "agent/3"):
         assert rows[name][1] == "yes", out
     world = rows["world"]
-    assert world[2].isdigit() and float(world[4]) >= 0.0 and float(world[5]) > 1, out
+    assert world[2].isdigit() and float(world[5]) >= 0.0 and float(world[6]) > 1, out
     # Agents report their newest tick in Stats about once a second.
     assert rows["agent/0"][2].isdigit() or rows["agent/0"][2] == "-"
+
+
+def json_lines(text: str) -> list[dict[str, Any]]:
+    return [json.loads(line) for line in text.splitlines() if line.strip()]
+
+
+def test_the_terminal_tools_print_json_lines(live: Live, capsys: Capture) -> None:
+    from zswarm import doctor
+    from zswarm.wire import schema
+
+    live.running()
+    root = f"zswarm/{live.swarm.swarm}"
+    assert call(topic, "list", "--window", "1.0", "--format", "json", *live.net()) == 0
+    listed = json_lines(capsys.readouterr().out)
+    by_key = {r["key"]: r for r in listed if "key" in r}
+    assert by_key[f"{root}/world/tick"] | {"messages": 0, "mean_bytes": 0, "rate_hz": 0} == {
+        "key": f"{root}/world/tick", "message": "Tick", "writer": "world", "writer_alive": True,
+        "messages": 0, "mean_bytes": 0, "rate_hz": 0}  # fmt: skip
+    assert {r["token"] for r in listed if "token" in r} >= {f"{root}/world/alive", f"{root}/agent/0/alive"}
+
+    assert call(topic, "echo", "world/tick", "--count", "3", "--timeout", "10", "--format", "json",
+                *live.net()) == 0  # fmt: skip
+    echoed = json_lines(capsys.readouterr().out)
+    assert [r["message"] for r in echoed] == ["Tick"] * 3 and set(echoed[0]["data"]) == {
+        f.name for f in schema.BY_NAME["Tick"].fields if not f.optional}  # fmt: skip  (open: unsigned)
+    assert [r["data"]["t"] for r in echoed] == list(range(echoed[0]["data"]["t"], echoed[0]["data"]["t"] + 3))
+
+    # The first report of a 5 s window, after 1.5 s: bytes per second over what it covered.
+    assert call(topic, "hz", "world/tick", "--window", "5", "--period", "1.5", "--reports", "1",
+                "--format", "json", *live.net()) == 0  # fmt: skip
+    (hz,) = json_lines(capsys.readouterr().out)
+    assert 1.4 < hz["window_s"] < 2.5 and 0 < hz["rate_hz"] <= PACE * 1.2, hz
+    assert hz["bytes_per_s"] == pytest.approx(hz["rate_hz"] * hz["bytes"]["mean"], rel=0.35), hz
+    assert call(topic, "bw", "world/tick", "--window", "2", "--period", "1", "--reports", "2", "--format",
+                "json", *live.net()) == 0  # fmt: skip
+    assert [r["bytes_per_s"] > 0 for r in json_lines(capsys.readouterr().out)] == [True, True]
+
+    assert call(topic, "info", "world/tick", "--window", "1", "--format", "json", *live.net()) == 0
+    (info,) = json_lines(capsys.readouterr().out)
+    assert (info["message"], info["kind"], info["writers"], info["writers_alive"]) == ("Tick", 4, ["world"],
+                                                                                      ["world"])  # fmt: skip
+    assert [f["name"] for f in info["fields"]] == [f.name for f in schema.BY_NAME["Tick"].fields]
+    assert info["messages"] > 0
+
+    assert call(top, "--run-dir", str(live.dir), "--interval", "1.5", "--iterations", "1", "--format", "json",
+                *live.net()) == 0  # fmt: skip
+    rows = {r["process"]: r for r in json_lines(capsys.readouterr().out)}
+    assert rows["world"]["alive"] is True and rows["world"]["tick"] > 0 and rows["world"]["rss_mib"] > 1
+    # Healthy agents are at the world's tick when they report (their Stats a second apart is not lag).
+    assert all(rows[f"agent/{i}"]["behind"] in (None, 0, 1, 2) for i in range(4)), rows
+
+    assert call(doctor, "--listen-time", "0.5", "--format", "json", *live.net()) == 0
+    checks = json_lines(capsys.readouterr().out)
+    assert all(set(c) == {"status", "check", "text"} for c in checks)
+    assert [c["status"] for c in checks if c["check"] == "alive"] == ["OK"]
+
+
+def test_topic_pub_puts_a_message_that_echo_reads(live: Live) -> None:
+    net = ["--swarm", "pubtest", "--connect", live.swarm.endpoint]
+    echo = subprocess.Popen(module_cmd("zswarm.inspect.topic", "echo", "fault/event", "--count", "1",
+                                       "--timeout", "30", "--format", "json", *net),
+                            stdout=subprocess.PIPE, text=True, cwd=live.dir)  # fmt: skip
+    try:
+        event = {
+            "t": -1,
+            "wall": 1.7e9,
+            "source": "fault",
+            "kind": "note",
+            "subject": "test",
+            "detail": {"n": 1},
+        }
+        time.sleep(1.0)  # echo's subscription reaches the router; pub repeats besides
+        assert call(topic, "pub", "fault/event", json.dumps(event), "--times", "6", "--rate", "2", *net) == 0
+        out, _ = echo.communicate(timeout=30)
+    finally:
+        echo.kill()
+    (got,) = json_lines(out)
+    assert got == {"key": "zswarm/pubtest/fault/event", "message": "Event", "data": event}
 
 
 def test_a_foxglove_client_receives_the_channels(live: Live) -> None:
@@ -210,12 +290,22 @@ def test_a_foxglove_client_receives_the_channels(live: Live) -> None:
             return info, channels, metrics, scene_bytes
 
     info, channels, metrics, scene_bytes = asyncio.run(client())
+
+    async def legacy() -> tuple[str | None, dict[str, Any]]:
+        # A client that knows only the old name (older Foxglove Studio, Lichtblick) is answered in it.
+        async with websockets.connect(f"ws://127.0.0.1:{live.ws_port}", subprotocols=SUBPROTOCOLS[:1]) as ws:
+            first = json.loads(await asyncio.wait_for(ws.recv(), 10))
+            return ws.subprotocol, first
+
+    name, first = asyncio.run(legacy())
+    assert name == "foxglove.websocket.v1" and first["op"] == "serverInfo"
     assert info["name"] == f"zswarm {live.swarm.swarm}"
     assert channels["/scene"]["schemaName"] == "foxglove.SceneUpdate"
     assert channels["/scene"]["encoding"] == "protobuf"
     assert channels["/metrics"]["schemaName"] == "zswarm.Metrics"
     assert channels["/metrics"]["encoding"] == "json"
     assert channels["/events"]["schemaName"] == "foxglove.Log"
+    assert channels["/tf"]["schemaName"] == "foxglove.FrameTransforms"
     assert not any(topic.startswith("/wire/") for topic in channels)
     ts = [m["t"] for m in metrics]
     assert ts == sorted(ts) and ts[-1] > ts[0] and all(0.0 <= m["xi"] <= 1.0 for m in metrics)
@@ -251,11 +341,33 @@ def test_the_recording_holds_every_tick_with_foxglove_schemas(live: Live, ended:
         "zswarm.Metrics", "jsonschema", "json")  # fmt: skip
     tick_topic = f"/wire/zswarm/{live.swarm.swarm}/world/tick"
     tick, tick_schema = by_topic[tick_topic]
-    assert (tick_schema.name, tick.message_encoding) == ("zswarm.wire.Tick", "msgpack")
-    assert counts["/scene"] == counts["/metrics"] == counts[tick_topic] == steps
+    assert (tick_schema.name, tick_schema.encoding, tick.message_encoding) == (
+        "zswarm.wire.Tick", "jsonschema", "json")  # fmt: skip
+    assert counts["/scene"] == counts["/tf"] == counts["/metrics"] == counts[tick_topic] == steps
+    assert "/unparsed" not in by_topic  # every payload of the run is its key's message
     assert counts["/presence"] >= 4 + 3  # agents, world, monitor, router at least
     assert json.loads(meta["zswarm"]["params"])["n_agents"] == 4
     assert meta["zswarm"]["swarm"] == live.swarm.swarm
+
+
+def test_every_channel_of_the_recording_decodes_by_its_declared_schema(
+    live: Live, ended: dict[str, Any]
+) -> None:
+    pytest.importorskip("google.protobuf")
+    pytest.importorskip("jsonschema")
+    from by_schema import decode
+
+    seen: dict[str, int] = {}
+    with live.mcap.open("rb") as f:
+        for schema, channel, message in make_reader(f).iter_messages():
+            value = decode(schema, channel.message_encoding, message.data)
+            seen[channel.topic] = seen.get(channel.topic, 0) + 1
+            if channel.topic == "/scene":  # an entity per agent alive and per target, besides the border
+                ids = {e["id"] for e in value["entities"]}
+                assert {"arena", "target/0"} <= ids and {i for i in ids if i.startswith("agent/")}, ids
+    assert {"/scene", "/tf", "/metrics", "/events", "/presence"} <= set(seen)
+    assert sum(t.startswith("/wire/") for t in seen) >= 1 + 4  # the Tick, each agent's Stats
+    assert seen["/scene"] == PARAMS["steps"]
 
 
 def test_a_replay_gives_the_recorded_xi_and_theta_tick_by_tick(live: Live, ended: dict[str, Any]) -> None:
@@ -294,15 +406,76 @@ def test_replay_prints_the_run_to_its_end(live: Live, ended: dict[str, Any], cap
     assert lines[-1].startswith(f"t={PARAMS['steps'] - 1} xi={ended['xi']!r} theta={ended['theta']!r} ")
 
 
+# The replay onto the network, this many times the recorded pace: 200 ticks a
+# second, 5 s for the run (topic hz's 2 s window falls inside it), well below
+# a replay that reads the file as fast as it can (the 1000 ticks in under a
+# second: test_a_replay_gives_the_recorded_xi_and_theta_tick_by_tick).
+SPEED = 5.0
+
+
+@pytest.mark.slow  # the slow set's; the default run keeps test_up's recorded run replayed to the same figures
+def test_replay_publish_drives_topic_hz_and_the_dashboard(live: Live, ended: dict[str, Any], capsys: Capture,
+                                                           tmp_path: Path) -> None:  # fmt: skip
+    pytest.importorskip("aiohttp")
+    from zswarm.params import toml_text
+
+    swarm = "replayed" + uuid.uuid4().hex[:6]
+    net = ["--swarm", swarm, "--connect", live.swarm.endpoint]
+    (tmp_path / "params.toml").write_text(toml_text(Recording(live.mcap).params))
+    dash = live.procs.start("dash-replay", [sys.executable, "-m", "zswarm.dash", "--port", "0", "--config",
+                                            str(tmp_path / "params.toml"), *net], stdout=True)  # fmt: skip
+    assert dash.stdout is not None
+    line = dash.stdout.readline().decode()
+    assert line.startswith("ready http://"), f"dash did not start: {line!r} {live.procs.log('dash-replay')}"
+    page = line.split()[1]
+
+    async def frames() -> list[dict[str, Any]]:
+        got: list[dict[str, Any]] = []
+        async with websockets.connect(page.replace("http", "ws") + "ws") as ws:
+            assert json.loads(await asyncio.wait_for(ws.recv(), 10))["type"] == "hello"
+            ready(
+                "replay",
+                module_cmd("zswarm.record.replay", str(live.mcap), "--publish", "--speed", str(SPEED), *net),
+            )
+            # topic hz, in this process's thread pool, while the replay plays at the run's pace
+            hz_args = ("hz", "world/tick", "--window=2", "--period=2", "--reports=1", "--format=json")
+            hz = asyncio.get_running_loop().run_in_executor(None, call, topic, *hz_args, *net)
+            while not got or got[-1]["t"] < PARAMS["steps"] - 1:
+                msg = json.loads(await asyncio.wait_for(ws.recv(), 30))
+                if msg["type"] == "frame":
+                    got.append(msg["frame"])
+            assert await hz == 0
+        return got
+
+    def ready(name: str, argv: list[str]) -> None:
+        proc = live.procs.start(name, argv, stdout=True)
+        assert proc.stdout is not None
+        first = proc.stdout.readline().decode()
+        assert first.strip() == "ready", f"{name} did not start: {first!r} {live.procs.log(name)}"
+
+    shown = asyncio.run(frames())
+    (hz,) = json_lines(capsys.readouterr().out)
+    # Played at the recorded pace times SPEED, not as fast as the file reads.
+    assert hz["key"] == f"zswarm/{swarm}/world/tick" and 0 < hz["rate_hz"] <= SPEED * PACE * 1.2, hz
+    assert hz["messages"] >= 2 and hz["bytes"]["mean"] > 100
+    # The dashboard, attached to the replayed swarm, ends on the run's Xi and Theta.
+    last = shown[-1]
+    assert (last["t"], last["xi"], last["theta"]) == (PARAMS["steps"] - 1, ended["xi"], ended["theta"])
+    assert last["late"] == ended["late_ticks"]
+    assert [f["t"] for f in shown] == sorted({f["t"] for f in shown}) and len(shown) > 10
+    assert live.procs.wait("replay", 30) == 0, live.procs.log("replay")
+    assert "published" in live.procs.log("replay")
+
+
 def test_the_recording_renders(live: Live, ended: dict[str, Any], tmp_path: Path) -> None:
     from zswarm.record import render
 
     imageio = pytest.importorskip("imageio.v2")
     gif, png = tmp_path / "run.gif", tmp_path / "run.png"
-    args = (str(live.mcap), "--out", str(gif), "--every", "60", "--size", "128",
+    args = (str(live.mcap), "--out", str(gif), "--every", "50", "--size", "128",  # 20 frames of the 1000
             "--frames", "0,599", "--png", str(png))  # fmt: skip
     assert call(render, *args) == 0
-    assert [f.shape for f in imageio.mimread(gif)] == [(128, 128, 3)] * 10
+    assert [f.shape for f in imageio.mimread(gif)] == [(128, 128, 3)] * 20
     assert imageio.imread(png).shape[:2] == (128, 256)
     assert Recording(live.mcap).params.n_agents == 4
 

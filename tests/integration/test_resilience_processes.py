@@ -9,13 +9,15 @@ from pathlib import Path
 
 import pytest
 
-from zswarm.faults import resilience_processes as procs
-from zswarm.faults.resilience import Condition
 from zswarm.params import Params
+from zswarm.repro import resilience_processes as procs
+from zswarm.repro.resilience import Condition
 
 pytestmark = pytest.mark.integration
 
 
+# slow: the default run keeps kills and restarts against the simulator (test_fault_parity.py)
+@pytest.mark.slow
 def test_real_process_points_equal_the_simulator_with_and_without_faults(tmp_path: Path) -> None:
     small = Params(n_agents=5, k=2, steps=100, arena=8.0, seed=3)
     kill, none = Condition("lost", 0.4, 20, 20), Condition("lost", 0.0, 20, 20)

@@ -8,10 +8,14 @@ import subprocess
 import time
 from typing import Any
 
+import numpy as np
 import pytest
 
+from zswarm.core.state import initial_world
 from zswarm.net import checkpoint
+from zswarm.net.world_logic import DEFAULT_DEADLINE, STATES_WAIT_LOCKSTEP
 from zswarm.params import Params
+from zswarm.sim import engine
 
 from .conftest import Procs, Swarm, free_port, wait_for, zswarm_cmd
 
@@ -36,7 +40,7 @@ def test_a_world_killed_and_restarted_resumes_from_its_checkpoint(make_swarm) ->
     sw: Swarm = make_swarm({**SMALL, "steps": 600})
     path = sw.procs.dir / "world.ckpt"
     world_args = ["--pace", "100", "--checkpoint", str(path)]
-    sw.start(world_args=world_args)
+    sw.start(world_args=world_args, monitor_args=["--positions"])
     wait_for(lambda: sw.last_t() >= 200, 30, "tick 200")
     command: list[str] = sw.procs.procs["world"].args  # type: ignore[assignment]
     sw.procs.kill("world", signal.SIGKILL)
@@ -50,8 +54,17 @@ def test_a_world_killed_and_restarted_resumes_from_its_checkpoint(make_swarm) ->
     assert all(r["alive"] == 5 for r in tk)
     (resume,) = events(sw, "world_resume")
     assert killed_at - 1 <= resume["detail"]["from_tick"] <= killed_at + 2, (killed_at, resume)
-    detail = resume["detail"]  # exact: down for less than the 0.4 s anyone waits for a tick's states
-    assert detail["exact"] == (detail["down_s"] <= 0.35) and detail["wait_s"] == pytest.approx(0.4), resume
+    # Exact: everyone stops waiting while the world's token is gone, so the
+    # resumed world is blind at most a lease, well within the wait for states.
+    detail = resume["detail"]
+    wait = STATES_WAIT_LOCKSTEP * DEFAULT_DEADLINE
+    assert detail["exact"] and detail["wait_s"] == pytest.approx(wait), resume
+    params = Params.from_dict(sw.params)
+    ref = engine.run(initial_world(params), params, params.steps, record=True)
+    assert ref.trace is not None
+    for r in tk:
+        assert np.array_equal(np.array(r["x"]), ref.trace.x[r["t"]]), f"tick {r['t']} differs from zswarm sim"
+    assert (summary["covered"], summary["engaged"]) == (ref.covered, ref.engaged)
     final = checkpoint.load(path, Params.from_dict(sw.params), sw.swarm)
     assert final is not None and final.t == 600, "the file holds the finished run: a restart starts anew"
 
@@ -84,6 +97,7 @@ def test_a_monitor_killed_and_restarted_fills_its_gap_from_the_worlds_history(ma
     assert end["missing"] == 0 and end["gaps"] == [], end
 
 
+@pytest.mark.slow  # the slow set's; the default run keeps test_faults' router killed under supervision
 def test_a_router_restarted_on_the_same_port_readmits_every_agent(procs: Procs, swarm: str) -> None:
     endpoint = f"tcp/127.0.0.1:{free_port()}"
     router = start_router(procs, "router", endpoint, swarm)

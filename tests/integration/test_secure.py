@@ -18,6 +18,9 @@ import signal
 import subprocess
 import sys
 import time
+import uuid
+from collections.abc import Iterator
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -25,7 +28,7 @@ import numpy as np
 import pytest
 import zenoh
 
-from zswarm.net import wire
+from zswarm import wire
 from zswarm.params import Params
 from zswarm.security import certs
 
@@ -133,11 +136,12 @@ LIAR_RUN = {"n_agents": 6, "k": 5, "arena": 4.0, "seed": 1, "steps": 300, "polic
 Run = tuple[list[dict[str, Any]], dict[str, Any]]
 
 
-def run_with_liar(procs: Procs, files: certs.SecureFiles, endpoint: str, swarm: str, tag: str,
-                  check: bool, mute: bool = False, hub: bool = False) -> Run:  # fmt: skip
-    """A swarm whose last agent is the liar (or, `mute`, says nothing);
-    the honest agents check attestations if `check`, and read the hub's
-    bundles (with its own credentials) if `hub`."""
+def run_with_liar(procs: Procs, files: certs.SecureFiles, endpoint: str, swarm: str, tag: str, check: bool,
+                  mute: bool = False, hub: bool = False, no_proof: bool = False) -> Run:  # fmt: skip
+    """A swarm whose last agent is the liar (or, `mute`, says nothing; or,
+    `no_proof`, lies without any signature); the honest agents check
+    attestations if `check`, and read the hub's bundles (with its own
+    credentials) if `hub`."""
     params = Params.from_dict(LIAR_RUN)
     liar = params.n_agents - 1
     common = ["--swarm", swarm, "--connect", endpoint, *param_args(LIAR_RUN)]
@@ -163,7 +167,8 @@ def run_with_liar(procs: Procs, files: certs.SecureFiles, endpoint: str, swarm: 
     script += ["--zenoh-config", str(cfg[f"agent{liar}"]), "--connect", endpoint, "--swarm", swarm]
     script += ["--id", str(liar), "--n", str(params.n_agents), "--arena", str(params.arena)]
     script += ["--lure", *map(str, LURE), "--a-r", str(params.a_r_min)]
-    procs.start(f"{tag}-liar", script + (["--mute"] if mute else []))
+    script += ["--params", json.dumps(params.to_dict())]
+    procs.start(f"{tag}-liar", script + ["--mute"] * mute + ["--no-proof"] * no_proof)
     assert procs.wait(f"{tag}-world", 120) == 0, procs.log(f"{tag}-world")
     procs.wait(f"{tag}-monitor", 5)
     stop(procs, f"{tag}-liar")
@@ -185,6 +190,7 @@ def honest(tk: list[dict[str, Any]], liar: int) -> np.ndarray:
     )
 
 
+@pytest.mark.slow  # beside it in the default run: test_hostile's insiders
 def test_a_lying_insider_lures_an_access_controlled_swarm_but_not_one_that_checks_attestations(
     procs: Procs, swarm: str, tmp_path: Path
 ) -> None:
@@ -214,6 +220,7 @@ def test_a_lying_insider_lures_an_access_controlled_swarm_but_not_one_that_check
     assert 0 == safe["late_ticks"] == lured["late_ticks"] == mute["late_ticks"]
 
 
+@pytest.mark.slow  # beside it in the default run: up --secure's own tests here
 def test_a_launch_file_with_secure_true_runs_a_swarm_on_tls_with_every_processs_credentials(
     swarm: str, tmp_path: Path
 ) -> None:
@@ -265,6 +272,8 @@ host = "here"
     assert again.returncode == 0 and "secure: TLS" in again.stdout, again.stdout + again.stderr
 
 
+# slow: the default run keeps the lying insider without a hub (above)
+@pytest.mark.slow
 def test_through_the_hub_a_secure_swarm_still_refuses_the_lying_insider(
     procs: Procs, swarm: str, tmp_path: Path
 ) -> None:
@@ -277,21 +286,53 @@ def test_through_the_hub_a_secure_swarm_still_refuses_the_lying_insider(
     safe_tk, safe = run_with_liar(procs, files, endpoint, swarm, "hub-safe", check=True, hub=True)
     mute_tk, mute = run_with_liar(procs, files, endpoint, swarm, "hub-mute", check=True, mute=True, hub=True)
     direct_tk, direct = run_with_liar(procs, files, endpoint, swarm, "direct-safe", check=True)
-    refused = safe_tk[-1].get("dropped", {}).get("agents", {})
-    assert set(refused) == {"attest"} and refused["attest"] > 0, refused
+    # A lie with no signature at all: no row of a tick's bundle is attested,
+    # so the bundle carries no attestation columns (this crashed every honest agent).
+    bare_tk, bare = run_with_liar(procs, files, endpoint, swarm, "hub-bare", check=True, hub=True,
+                                  no_proof=True)  # fmt: skip
+    for tk in (safe_tk, bare_tk):
+        refused = tk[-1].get("dropped", {}).get("agents", {})
+        assert set(refused) == {"attest"} and refused["attest"] > 0, refused
     assert np.abs(honest(safe_tk, liar) - honest(mute_tk, liar)).max() <= 1e-9
+    assert np.abs(honest(bare_tk, liar) - honest(mute_tk, liar)).max() <= 1e-9
     assert np.abs(honest(safe_tk, liar) - honest(direct_tk, liar)).max() <= 1e-9
     assert (safe["covered"], safe["xi"]) == (mute["covered"], mute["xi"]) == (direct["covered"], direct["xi"])
-    assert 0 == safe["late_ticks"] == mute["late_ticks"]
+    assert (bare["covered"], bare["xi"]) == (mute["covered"], mute["xi"])
+    assert 0 == safe["late_ticks"] == mute["late_ticks"] == bare["late_ticks"]
 
 
-def test_up_secure_starts_the_hub_with_its_own_credentials(procs: Procs, swarm: str, tmp_path: Path) -> None:
-    run_dir = tmp_path / "run"
-    argv = ["--n-agents", "3", "--k", "2", "--arena", "8", "--ticks", "40", "--run-dir", str(run_dir)]
-    up = procs.start("up", zswarm_cmd("up", "--secure", *argv, "--quiet", "--swarm", swarm), stdout=True)
-    out, _ = up.communicate(timeout=90)
-    text = out.decode()
-    assert up.returncode == 0, text + procs.log("up")
+@dataclass
+class SecureUp:
+    code: int
+    text: str  # up's stdout
+    log: str  # its stderr
+    run_dir: Path
+    rec: Path
+
+
+@pytest.fixture(scope="module")
+def secure_up(tmp_path_factory: pytest.TempPathFactory) -> Iterator[SecureUp]:
+    """One `zswarm up --secure --dash --record` of 40 ticks, for the two tests
+    after it: the hub, the dashboard and the recorder each get their own
+    credentials from it (the hub gets the same ones without the other two:
+    what `up` gives a process does not depend on which others run)."""
+    d = tmp_path_factory.mktemp("secure_up")
+    procs = Procs(d)
+    try:
+        run_dir, rec = d / "run", d / "run.mcap"
+        argv = ["--n-agents", "3", "--k", "2", "--arena", "8", "--ticks", "40", "--run-dir", str(run_dir)]
+        swarm = "t" + uuid.uuid4().hex[:10]
+        up = procs.start("up", zswarm_cmd("up", "--secure", "--dash", "--record", str(rec), *argv, "--quiet",
+                                          "--swarm", swarm), stdout=True)  # fmt: skip
+        out, _ = up.communicate(timeout=120)
+        yield SecureUp(up.returncode, out.decode(), procs.log("up"), run_dir, rec)
+    finally:
+        procs.stop_all()
+
+
+def test_up_secure_starts_the_hub_with_its_own_credentials(secure_up: SecureUp) -> None:
+    run_dir, text = secure_up.run_dir, secure_up.text
+    assert secure_up.code == 0, text + secure_up.log
     assert "started hub, world, monitor and 3 agents" in text, text
     table = {p["name"]: p["args"] for p in json.loads((run_dir / "processes.json").read_text())}
     hub = table["hub"]
@@ -310,10 +351,16 @@ def test_doctor_with_the_monitors_credentials_lists_a_secure_swarms_processes(
     with (
         zenoh.open(tls_conf(endpoint, files.configs["agent0"])) as a0,
         zenoh.open(tls_conf(endpoint, files.configs["world"])) as world,
+        zenoh.open(tls_conf(endpoint, files.configs["monitor"])) as monitor,
     ):
         held = [a0.liveliness().declare_token(keys.agent_alive(0)),
                 world.liveliness().declare_token(keys.world_alive)]  # fmt: skip
-        time.sleep(0.3)
+
+        def tokens() -> set[str]:  # as the doctor, with the monitor's credentials, will see them
+            replies = monitor.liveliness().get(keys.all_alive, timeout=1.0)
+            return {str(r.ok.key_expr) for r in replies if r.ok is not None}
+
+        wait_for(lambda: {keys.agent_alive(0), keys.world_alive} <= tokens(), 10, "both tokens at the router")
         done = subprocess.run(
             zswarm_cmd("doctor", "--zenoh-config", str(files.configs["monitor"]), "--connect", endpoint,
                        "--swarm", swarm, "--agents", "2", "--listen-time", "0.5"),
@@ -324,3 +371,19 @@ def test_doctor_with_the_monitors_credentials_lists_a_secure_swarms_processes(
     listed = [line for line in alive if f"OK   alive: on swarm {swarm!r}:" in line]
     assert listed and "world" in listed[0] and "agents 0 (1)" in listed[0], done.stdout + done.stderr
     assert any("agents 1 of 2 are not alive" in line for line in alive), done.stdout
+
+
+def test_up_secure_with_the_dashboard_and_the_recorder_gives_each_a_read_only_user(
+    secure_up: SecureUp,
+) -> None:
+    from zswarm.record.reader import Recording
+
+    run_dir, rec, text = secure_up.run_dir, secure_up.rec, secure_up.text
+    assert secure_up.code == 0, text + secure_up.log
+    assert "dashboard http://127.0.0.1:" in text and f"recording into {rec}" in text, text
+    table = {p["name"]: p["args"] for p in json.loads((run_dir / "processes.json").read_text())}
+    for name in ("dash", "record"):
+        args = table[name]
+        assert args[args.index("--zenoh-config") + 1] == str(run_dir / "secure" / f"{name}.json5"), args
+    ticks_seen = {wire.tick_number(raw) for key, raw, _ in Recording(rec).payloads() if key.endswith("/tick")}
+    assert ticks_seen == set(range(40)), sorted(ticks_seen)

@@ -11,7 +11,7 @@ from collections.abc import Iterator
 import pytest
 import zenoh
 
-from zswarm.net import wire
+from zswarm import wire
 from zswarm.net.agent_logic import AgentLogic
 from zswarm.net.agent_node import AgentWiring
 from zswarm.net.lifecycle import LogLines

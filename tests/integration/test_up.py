@@ -6,6 +6,7 @@ import json
 import os
 import signal
 import subprocess
+import sys
 import time
 from pathlib import Path
 
@@ -51,7 +52,7 @@ def test_up_stops_every_process_within_2s_on_a_signal(
     run_dir = tmp_path / "run"
     up = procs.start("up", zswarm_cmd("up", *SMALL, "--ticks", "100000", "--pace", "100", "--run-dir",
                                       str(run_dir), "--quiet", "--swarm", swarm))  # fmt: skip
-    wait_for(lambda: len(ticks(read_jsonl(run_dir / "monitor.jsonl"))) >= 20, 30, "20 ticks")
+    procs.wait_for("up", lambda: len(ticks(read_jsonl(run_dir / "monitor.jsonl"))) >= 20, 30, "20 ticks")
     pids = children(run_dir)
     assert len(pids) == 5 + 4  # agents; router, hub, world, monitor
     # Agents and the monitor run SCHED_BATCH, every thread (Zenoh's inherit it);
@@ -89,7 +90,7 @@ def test_invalid_parameters_are_refused_at_start(argv: list[str], named: str) ->
 def test_each_process_closes_its_session_and_exits_within_2s(make_swarm, sig: int) -> None:  # type: ignore[no-untyped-def]
     sw = make_swarm({"n_agents": 3, "k": 2, "steps": 100000})
     sw.start(world_args=["--pace", "100"], hub=True)
-    wait_for(lambda: sw.last_t() >= 10, 30, "tick 10")
+    sw.wait_tick(10, 30)
     names = ["agent0", "hub", "world", "monitor", "router"]
     for name in names:
         began = time.monotonic()
@@ -136,3 +137,23 @@ def test_up_serves_a_dashboard_and_records_a_run_that_replays_to_the_same_figure
     assert float(last[2].removeprefix("theta=")) == pytest.approx(summary["theta"], abs=1e-12)
     for pid in children(run_dir):
         assert not pid_alive(pid), f"process {pid} left behind"
+
+
+def test_up_from_a_directory_holding_a_zswarm_folder_starts_the_installed_package(
+    procs: Procs, tmp_path: Path, swarm: str
+) -> None:
+    """Run from the folder that holds a checkout, `python -m` would put that
+    folder first on every child's path, where its zswarm/ shadows the package."""
+    shadow = tmp_path / "zswarm"
+    shadow.mkdir()
+    (shadow / "__init__.py").write_text('raise ImportError("the zswarm folder of the working directory")\n')
+    run_dir = tmp_path / "run"
+    # `-P` for up itself, as the `zswarm` script starts it: its folder, not the working one, comes first.
+    flags = [*SMALL, "--ticks", "30", "--run-dir", str(run_dir), "--quiet", "--swarm", swarm]
+    argv = [sys.executable, "-P", "-m", "zswarm.cli", "up", *flags]
+    up = procs.start("up", argv, stdout=True)  # in tmp_path, the test's working directory
+    out, _ = up.communicate(timeout=90)
+    assert up.returncode == 0, out.decode() + procs.log("up")
+    assert [r["t"] for r in ticks(read_jsonl(run_dir / "monitor.jsonl"))] == list(range(30))
+    assert all(p["args"][:4] == [sys.executable, "-P", "-m", "zswarm.cli"]
+               for p in json.loads((run_dir / "processes.json").read_text()))  # fmt: skip

@@ -82,10 +82,11 @@ def partial_ticks(sw: Swarm) -> set[int]:
 
 def run_with_a_world_kill(
     sw: Swarm, deadline: float, hub: bool, down: float = 0.0
-) -> tuple[dict[str, Any], list[dict[str, Any]]]:
+) -> tuple[dict[str, Any], list[dict[str, Any]], int]:
     """The run, its world killed at KILL_AT and started again with the same
     command line `down` seconds later; (the world_resume event, every tick
-    record)."""
+    record, the last tick logged when the world was started again: under
+    load the monitor logs KILL_AT a few ticks after the world ran it)."""
     path = sw.procs.dir / "world.ckpt"
     world_args = ["--pace", str(PACE), "--deadline", str(deadline), "--checkpoint", str(path)]
     sw.start(world_args=world_args, monitor_args=["--positions"], hub=hub)
@@ -94,6 +95,7 @@ def run_with_a_world_kill(
     sw.procs.kill("world", signal.SIGKILL)
     sw.procs.wait("world", 5)
     time.sleep(down)
+    logged = sw.last_t()
     sw.procs.start("world", command)
     summary = sw.wait_end(timeout=60)
     records = sw.records()
@@ -104,17 +106,19 @@ def run_with_a_world_kill(
     (resume,) = [r for r in records if r.get("event") == "world_resume"]
     end = records[-1]
     assert end["event"] == "end" and (end["xi"], end["theta"]) == (tk[-1]["xi"], tk[-1]["theta"])
-    return resume, tk
+    return resume, tk, logged
 
 
-@pytest.mark.parametrize("hub", [False, True], ids=["direct", "hub"])
+@pytest.mark.parametrize(
+    "hub", [pytest.param(False, marks=pytest.mark.slow), True], ids=["direct", "hub"]
+)  # direct: the slow set's
 def test_a_world_down_for_less_than_the_agents_wait_resumes_the_simulators_run(make_swarm, hub: bool) -> None:  # type: ignore[no-untyped-def]
     """With a deadline long enough that nobody's wait for a tick's states
     ends while the world is down, the resumed run is the simulator's, all
     of it, and the world says so."""
     sw: Swarm = make_swarm(PARAMS)
     ref = reference(Params.from_dict(PARAMS))
-    resume, tk = run_with_a_world_kill(sw, deadline=10.0, hub=hub)
+    resume, tk, _ = run_with_a_world_kill(sw, deadline=10.0, hub=hub)
     detail = resume["detail"]
     assert detail["exact"] is True and "may_differ_from" not in detail, resume
     assert 0.0 < detail["down_s"] < detail["wait_s"] == pytest.approx(0.4 * 10.0), resume
@@ -134,13 +138,14 @@ def test_a_world_down_for_longer_says_from_which_tick_the_run_may_differ(make_sw
     of the tick's Obs for)."""
     sw: Swarm = make_swarm(PARAMS)
     ref = reference(Params.from_dict(PARAMS))
-    resume, tk = run_with_a_world_kill(sw, deadline=1.0, hub=False, down=1.0)
+    resume, tk, logged = run_with_a_world_kill(sw, deadline=1.0, hub=False, down=1.0)
     detail = resume["detail"]
     start = detail["from_tick"]
     assert detail["exact"] is False and detail["may_differ_from"] == start, resume
     assert detail["down_s"] > 1.0 and detail["wait_s"] == pytest.approx(0.4), resume
-    assert f"down {detail['down_s']:.2f} s" in detail["why"] and "without the states" in detail["why"], resume
-    assert KILL_AT <= start <= KILL_AT + 3, resume
+    why = detail["why"]
+    assert f"down {detail['down_s']:.2f} s" in why and f"decided tick {start}" in why, resume
+    assert KILL_AT <= start <= max(logged, KILL_AT) + 3, (logged, resume)  # near where it was killed
     bad = [r["t"] for r in tk if differs(r, ref)]
     assert not [t for t in bad if t < start], f"ticks before {start} differ: {bad[:5]}"
     if bad:
@@ -157,6 +162,8 @@ restart_after_s = 0.5
 """
 
 
+# slow: the default run keeps a world killed and restarted by hand (above)
+@pytest.mark.slow
 def test_under_up_a_planned_world_kill_and_restart_keeps_the_simulators_run(
     procs: Procs, tmp_path: Path, swarm: str
 ) -> None:

@@ -12,10 +12,12 @@ import numpy as np
 import pytest
 from helpers import (
     PARITY_OPTIONS,
+    assert_eventful,
     assert_same_agents,
     assert_same_targets,
     one_agent_rows,
     one_agent_step,
+    parity_cases,
     parity_id,
     rows_to_agents,
 )
@@ -58,12 +60,20 @@ def reference_neighbours(x: np.ndarray, k: int) -> np.ndarray:
     return np.sort(np.argsort(d2, axis=1, kind="stable")[:, :kk], axis=1)
 
 
-@pytest.mark.parametrize("options", PARITY_OPTIONS, ids=parity_id)
-def test_engine_reference_and_one_agent_path_give_the_same_bits(options: dict[str, object]) -> None:
+@pytest.mark.parametrize(("options", "steps"), parity_cases(500, in_turn=200, large=200))
+def test_engine_reference_and_one_agent_path_give_the_same_bits(
+    options: dict[str, object], steps: int
+) -> None:
     """Every step: positions, velocities, a_R, tracking state and memory of the
     engine (one call, and calls of several lengths), the numpy reference step
-    and the one-agent path of the agent processes are equal, not close."""
-    params = Params(steps=500, seed=3, **options)  # type: ignore[arg-type]
+    and the one-agent path of the agent processes are equal, not close.
+    500 steps; 200 for the 50 agents updated in turn and the 150 agents, 500
+    in the slow set (helpers.parity_cases)."""
+    params = Params(steps=steps, seed=3, **options)  # type: ignore[arg-type]
+    # Agents updated one after another choose their neighbours at their own
+    # turn, and no agent process can run that (Params.require_sync): for
+    # them the engine and the reference step are compared, every step.
+    in_turn = params.update == "sequential"
     world = initial_world(params)
     fast = engine.run(world, params, params.steps, record=True, neighbours=True)
     assert fast.trace is not None and fast.trace.neighbours is not None
@@ -71,15 +81,17 @@ def test_engine_reference_and_one_agent_path_give_the_same_bits(options: dict[st
     chunked, lengths = world, itertools.cycle(CHUNKS)
     tally = Tally()
     for t in range(params.steps):
-        assert np.array_equal(fast.trace.neighbours[t], reference_neighbours(world.agents.x, params.k)), t
+        if not in_turn:
+            assert np.array_equal(fast.trace.neighbours[t], reference_neighbours(world.agents.x, params.k)), t
         before = world
         world, facts = step(world, params)
         tally.add(facts)
         assert world.agents.x.tobytes() == fast.trace.x[t].tobytes(), f"agents differ at step {t}"
         assert world.targets.y.tobytes() == fast.trace.y[t].tobytes(), f"targets differ at step {t}"
         assert np.array_equal(world.agents.tracking, fast.trace.tracking[t]), t
-        rows = one_agent_step(rows, world, before.t, params)
-        assert_same_agents(rows_to_agents(rows), world.agents, f"one-agent path, step {t}")
+        if not in_turn:
+            rows = one_agent_step(rows, world, before.t, params)
+            assert_same_agents(rows_to_agents(rows), world.agents, f"one-agent path, step {t}")
         if chunked.t == t:
             chunked = engine.run(chunked, params, min(next(lengths), params.steps - t)).world
         if chunked.t == world.t:
@@ -89,6 +101,49 @@ def test_engine_reference_and_one_agent_path_give_the_same_bits(options: dict[st
     assert_same_agents(fast.world.agents, world.agents, "engine, last step")
     assert_same_targets(fast.world.targets, world.targets, "engine, last step")
     assert fast.engaged > 0  # the run was not trivial: somebody saw a target
+    if steps < 500:  # cut short (helpers.parity_cases): it still holds what the longer run adds
+        assert_eventful(fast.trace.tracking, parity_id(options))
+
+
+def test_agents_updated_in_turn_see_those_before_them_moved() -> None:
+    """update = sequential differs from the synchronous step, and agent 1's
+    step sees agent 0 where it has just moved: stepped in turn by hand (one
+    agent's decision on the swarm as it stands, then its move), the rows are
+    the reference's and the engine's."""
+    from zswarm.core import phases
+
+    params = Params(n_agents=6, k=2, arena=4.0, rho=0.5, seed=2, update="sequential", steps=30)
+    sync = replace(params, update="sync")
+    world = initial_world(params)
+    for _ in range(20):
+        world, _ = step(world, params)
+    a, t = world.agents, world.t
+    targets, _ = phases.targets_see_and_move(world.targets, a.x, t, params)
+    seen = phases.own_sighting(a, targets.y, t, params)
+    snap = phases.offers(seen, t, params)  # what each offers: taken once, before anyone moves
+    x = a.x.copy()
+    for i in range(params.n_agents):
+        d = phases.decision(replace(seen.row(i), x=x[i : i + 1].copy()), t, params, replace(snap, x=x))
+        x[i] = phases.move(d.x, d.v, params)[0]
+    moved, _ = step(world, params)
+    assert moved.agents.x.tobytes() == x.tobytes()
+    assert engine.run(world, params, 1).world.agents.x.tobytes() == x.tobytes()
+    assert not np.array_equal(step(world, sync)[0].agents.x, x)
+
+
+def test_drivers_that_move_agents_themselves_refuse_the_sequential_update() -> None:
+    from zswarm.core import phases
+    from zswarm.net.agent_step import AgentStep
+    from zswarm.net.split import WorldStep
+    from zswarm.params import ParamError
+
+    params = Params(update="sequential")
+    with pytest.raises(ParamError, match="update='sequential' is not allowed"):
+        phases.decide_step(initial_world(params), params)
+    with pytest.raises(ParamError, match="update"):
+        WorldStep(params)
+    with pytest.raises(ParamError, match="update"):
+        AgentStep(0, params)
 
 
 def test_engine_in_chunks_equals_one_call() -> None:

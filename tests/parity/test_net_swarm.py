@@ -9,9 +9,10 @@ import numpy as np
 import pytest
 
 from zswarm.core.state import initial_world
-from zswarm.net.memory_swarm import MemorySwarm
+from zswarm.net.world_logic import SETTLE
 from zswarm.params import Params
 from zswarm.sim import engine
+from zswarm.testing import MemorySwarm
 
 # A small arena, so that targets are found, sightings shared and tracking
 # states change: every branch of the step takes part.
@@ -53,7 +54,7 @@ def test_a_stopped_agent_leaves_the_barrier_and_a_restarted_one_rejoins() -> Non
     alive = [r["alive"] for r in sw.ticks()]
     assert alive[0] == 5 and min(alive) == 4 and alive[-1] == 5
     assert all(r["late"] == [] for r in sw.ticks()), "a departure releases the barrier at once"
-    assert sw.clock.now == 0.0
+    assert sw.clock.now == pytest.approx(SETTLE), "after SETTLE, the router's token still there"
     assert sw.world.summary()["ticks"] == 60
 
 

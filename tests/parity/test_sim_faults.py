@@ -13,19 +13,20 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from helpers import PARITY_OPTIONS, assert_same_agents, assert_same_targets, parity_id
+from helpers import assert_eventful, assert_same_agents, assert_same_targets, parity_cases, parity_id
 
 from zswarm.cli import main
 from zswarm.core.membership import Membership, Outage
 from zswarm.core.state import initial_world
 from zswarm.core.step import Tally, step_members
 from zswarm.faults import plan as plans
-from zswarm.net.memory_swarm import Lines, MemorySwarm, Process
+from zswarm.net.memory_swarm import Lines, Process
 from zswarm.net.world_logic import WorldLogic
 from zswarm.net.world_node import wire_world
 from zswarm.params import ParamError, Params
 from zswarm.sim import engine
 from zswarm.sim.runner import SimFaults, run_one
+from zswarm.testing import MemorySwarm
 
 STEPS = 500
 
@@ -38,16 +39,20 @@ def busy_outages(n: int) -> list[Outage]:
     return out
 
 
-@pytest.mark.parametrize("options", PARITY_OPTIONS, ids=parity_id)
-def test_engine_and_reference_give_the_same_bits_with_agents_absent(options: dict[str, object]) -> None:
-    p = Params(steps=STEPS, seed=1, **options)  # type: ignore[arg-type]
+# 300 steps hold every outage of busy_outages (the last ends at 260) for the
+# 50 agents updated in turn; the slow set runs them STEPS (helpers.parity_cases).
+@pytest.mark.parametrize(("options", "steps"), parity_cases(STEPS, in_turn=300, large=STEPS))
+def test_engine_and_reference_give_the_same_bits_with_agents_absent(
+    options: dict[str, object], steps: int
+) -> None:
+    p = Params(steps=steps, seed=1, **options)  # type: ignore[arg-type]
     members = Membership.of(p.n_agents, busy_outages(p.n_agents))
     world = initial_world(p)
-    fast = engine.run_members(world, p, STEPS, members, record=True)
+    fast = engine.run_members(world, p, steps, members, record=True)
     assert fast.trace is not None
     chunked = world
     tally = Tally()
-    for t in range(STEPS):
+    for t in range(steps):
         world, facts = step_members(world, p, members)
         tally.add(facts)
         assert world.agents.x.tobytes() == fast.trace.x[t].tobytes(), f"agents differ at step {t}"
@@ -61,6 +66,8 @@ def test_engine_and_reference_give_the_same_bits_with_agents_absent(options: dic
     assert_same_agents(fast.world.agents, world.agents, "engine, last step")
     assert_same_targets(fast.world.targets, world.targets, "engine, last step")
     assert fast.engaged > 0 and fast.covered > 0, "too quiet to test parity"
+    if steps < STEPS:  # cut short (helpers.parity_cases): it still holds what the longer run adds
+        assert_eventful(fast.trace.tracking, parity_id(options))
 
 
 def test_absent_agents_do_not_move_and_return_with_the_initial_memory() -> None:

@@ -5,7 +5,7 @@ from __future__ import annotations
 
 import math
 
-from zswarm.net import wire
+from zswarm import testing, wire
 from zswarm.net.agent_logic import AgentLogic
 from zswarm.params import Params
 
@@ -20,7 +20,7 @@ def started(now: float = 0.0, grace: float = 5.0) -> AgentLogic:
 
 
 def lockstep_obs(t: int) -> bytes:
-    return wire.Obs(t, 0, (1.0, 1.0), (), (0, 1, 2), True, True, 0.5).encode()
+    return testing.obs(0, t, x=(1.0, 1.0), roster=(0, 1, 2), joined=True, lockstep=True, wait=0.5).encode()
 
 
 def test_the_hubs_token_within_the_grace_means_no_direct_subscription_at_all() -> None:

@@ -14,13 +14,13 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from zswarm import wire
 from zswarm.core.state import initial_world
-from zswarm.net import wire
-from zswarm.net.memory_swarm import MemorySwarm
 from zswarm.params import Params
 from zswarm.security import attest, certs
 from zswarm.security.plausible import HISTORY, Plausibility
 from zswarm.sim import engine
+from zswarm.testing import MemorySwarm
 
 NONE3 = (0.0, 0.0, wire.NONE_STAMP)
 
@@ -178,12 +178,14 @@ def test_an_unattested_offer_in_a_bundle_is_never_adopted(
     lie = (6.0, 6.0, 4)
     proof = signer.attest(wire.Obs(4, 1, (6.0, 6.0), ((0, 6.0, 6.0),), (1,), False, True, 0.5)).proofs[0]
     honest = wire.State(4, 2, (2.0, 2.0), 2.0, False, NONE3, NONE3)
-    for signature, adopts in ((bytes(64), False), (proof, True)):
+    # A made-up signature, the world's, and none at all: no row of that
+    # bundle is attested, so it carries no attestation columns.
+    for signature, adopts in ((bytes(64), False), (proof, True), (b"", False)):
         a = AgentLogic(0, p, k, 0.0, use_hub=True, verifier=verifier)
         a.on_hub(k.hub_alive, True, 0.0)
         assert not a.reads_directly()
         a.on_obs(k.obs(0), obs, now=0.0)
-        liar = wire.State(4, 1, (6.0, 6.0), 2.0, True, lie, lie, 1, signature)
+        liar = wire.State(4, 1, (6.0, 6.0), 2.0, True, lie, lie, 1 if signature else -1, signature)
         out = a.on_bundle(k.hub_states, wire.Bundle.of(4, [honest, liar]).encode(), 0.0)
         assert [type(m).__name__ for _, m in out] == ["Cmd"]
         assert a.step.mem is not None and (a.step.mem.t_att == 4) == adopts
@@ -238,7 +240,8 @@ def test_the_secure_folder_holds_what_each_process_needs_private_files_private(t
     assert set(files.configs) >= {"router", "world", "monitor", "hub", "up", "agent0", "agent1"}
     private = [p for p in files.folder.iterdir() if p.suffix in (".key", ".txt", ".json5")]
     private = [p for p in private if p.name != "router.json5"]  # rules and paths, no password
-    assert len(private) == 9 + 1 + 6  # keys (CA, router, 6 users, the world's), users.txt, 6 configs
+    # keys (CA, router, 8 users with dash and record, the world's), users.txt, 8 configs
+    assert len(private) == 11 + 1 + 8
     for path in private:
         assert path.stat().st_mode & 0o077 == 0, f"{path.name} is readable by others"
     text = files.configs["agent1"].read_text()
@@ -257,3 +260,44 @@ def test_plausibility_keeps_a_senders_newest_poses_only() -> None:
     check.check(wire.State(HISTORY + 10, 1, (1.0, 1.0), 2.0, True, (7.0, 7.0, 5), (7.0, 7.0, 5)))
     with pytest.raises(wire.WireError, match="sighting"):  # one within them is
         check.check(wire.State(HISTORY + 11, 1, (1.0, 1.0), 2.0, True, (7.0, 7.0, 12), (7.0, 7.0, 12)))
+
+
+def test_the_world_signs_its_ticks_and_a_monitor_with_its_key_logs_only_those(
+    keys: tuple[attest.Signer, attest.Verifier],
+) -> None:
+    from dataclasses import replace
+
+    from zswarm.net.monitor_logic import RECORD, MonitorLogic
+
+    signer, verifier = keys
+    p = Params.from_dict({"n_agents": 2, "k": 1, "arena": 8.0, "seed": 5, "steps": 3})
+    k = wire.Keys("lab")
+    plain = [wire.Tick(t=t, ids=(0, 1), x=(1.0, 1.0, 2.0, 2.0), s=(False, True), y=(3.0, 3.0),
+                       covered=(False,), engaged=1, covered_sum=0, engaged_sum=t + 1, steps=t + 1, late=(),
+                       duration=0.01, lockstep=True, final=t == 2, dropped={}) for t in range(3)]  # fmt: skip
+    signed = [signer.sign_tick(tk) for tk in plain]
+    raw = signed[0].encode()
+    assert len(raw) == len(plain[0].encode()) + 2 + wire.TICK_PROOF_BYTES  # one bin field more
+    assert wire.decode_tick(raw, 8.0, 2, 1) == signed[0] and verifier.valid_tick(signed[0])
+    other = attest.Signer(bytes.fromhex(attest.new_key_pair()[0].decode()), "lab")
+    bad = {
+        "unsigned": plain[1],
+        "another key": other.sign_tick(plain[1]),
+        "altered after signing": replace(signed[1], x=(0.0, 0.0, 2.0, 2.0)),
+        "another swarm's": attest.Signer(bytes.fromhex(attest.new_key_pair()[0].decode()), "lab2").sign_tick(
+            plain[1]
+        ),
+        "a sighting's signature": replace(plain[1], proof=signer.attest(
+            wire.Obs(1, 0, (1.0, 1.0), ((0, 3.0, 3.0),), (0, 1), False, True, 0.5)).proofs[0]),
+    }  # fmt: skip
+    m = MonitorLogic(p, k, 0.0, verifier=verifier)
+    m.start("lab", 0.0)
+    logged = []
+    for tk in [signed[0], *bad.values(), signed[1], signed[2]]:
+        for key, msg in m.on_tick(k.tick, tk.encode(), 1.0):
+            if key == RECORD and "event" not in msg.fields:  # type: ignore[attr-defined]
+                logged.append(msg.fields["t"])  # type: ignore[attr-defined]
+    assert logged == [0, 1, 2] and m.done
+    assert m.untrusted == {"signature": len(bad)}
+    with pytest.raises(wire.WireError, match="shape"):  # a signature of the wrong size
+        wire.decode_tick(replace(signed[0], proof=b"short").encode(), 8.0, 2, 1)

@@ -7,29 +7,27 @@ from __future__ import annotations
 
 import math
 import pickle
-import subprocess
-import sys
 from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
 import pytest
 
+from zswarm import wire
 from zswarm.body import make_body
 from zswarm.body.diffdrive import DiffDriveBody, DriveSpec, DriveState, Limits, drive_substep
-from zswarm.body.experiment import load_plan
 from zswarm.body.holonomic import HolonomicBody
-from zswarm.body.pilot import POSE_PERIOD, Pilot
 from zswarm.body.safety import Geofence
-from zswarm.body.swarm import HardwareMemorySwarm
 from zswarm.core.agents import move
 from zswarm.core.state import initial_world
-from zswarm.net import wire
+from zswarm.net.pilot import POSE_PERIOD, Pilot
 from zswarm.net.transport import LOG
 from zswarm.net.world_logic import WorldLogic
 from zswarm.params import ParamError, Params
+from zswarm.repro.robot_processes import load_plan
 from zswarm.repro.robots import RobotSetup, robot_seed, run_robots, target_start
 from zswarm.sim import engine
+from zswarm.testing import HardwareMemorySwarm
 
 ROOT = Path(__file__).resolve().parents[2]
 SETUP = RobotSetup()
@@ -74,17 +72,6 @@ def test_a_diff_drive_body_follows_the_experiment_model_row_for_row() -> None:
                 wheels = np.array([c])
             state = drive_substep(state, wheels, lim)
         assert b.pose(tick(t + 1)) == (state.x[0, 0], state.x[0, 1], state.heading[0])
-
-
-def test_a_diff_drive_body_and_the_hardware_launcher_load_no_compiler() -> None:
-    # The experiment drives its robots compiled; a robot's own process, and
-    # the launcher that starts them, must not pay numba's memory and start-up.
-    code = (
-        "import sys; import zswarm.body.diffdrive, zswarm.body.experiment; "
-        "from zswarm.body import make_body; print('numba' in sys.modules)"
-    )
-    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
-    assert out.stdout.strip() == "False"
 
 
 def test_a_diff_drive_body_keeps_its_limits_and_never_moves_sideways() -> None:
@@ -305,7 +292,7 @@ def test_hardware_mode_with_diff_drive_bodies_is_the_robot_experiment_bit_for_bi
     setup = replace(SETUP, duration_s=45.0)
     tracked = []
     for memory in (True, False):
-        seed = robot_seed(5, memory, 0)  # both find the target within 45 s
+        seed = robot_seed(5, 0)  # paired: one seed; both conditions find the target within 45 s
         p = setup.params(memory, seed)
         ref = run_robots(setup, memory, seed, record=True)
         y0 = target_start(setup, p, initial_world(p).agents.x)

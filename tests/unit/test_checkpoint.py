@@ -12,9 +12,9 @@ import pytest
 
 from zswarm.net import checkpoint
 from zswarm.net.checkpoint import ALIGN, RECORD, Checkpoint, CheckpointError, CheckpointFile
-from zswarm.net.memory_swarm import MemorySwarm
 from zswarm.net.world_node import resume_from
 from zswarm.params import ParamError, Params
+from zswarm.testing import MemorySwarm
 
 P = Params.from_dict({"n_agents": 5, "k": 3, "arena": 8.0, "seed": 5, "steps": 60})
 SWARM = "memory"  # MemorySwarm's
@@ -153,13 +153,20 @@ def test_a_finished_runs_checkpoint_is_ignored(tmp_path: Path) -> None:
     assert loaded is not None and loaded.t == 3
 
 
-@pytest.mark.parametrize("down", [0.0, 0.39, 2.0])
-def test_a_resumed_world_says_whether_its_run_is_still_the_simulators(down: float) -> None:
+@pytest.mark.parametrize(
+    ("deadline", "down", "exact"),
+    [(1.0, 0.0, True), (1.0, 0.39, False), (1.0, 2.0, False), (10.0, 30.0, True)],
+)
+def test_a_resumed_world_says_whether_its_run_is_still_the_simulators(
+    deadline: float, down: float, exact: bool
+) -> None:
     """world_resume says how long the world was down (from the checkpoint's
-    close) and, in lockstep, whether that was less than anyone waits for a
-    tick's states (0.4 of the deadline, less a margin for the messages):
-    then the run is exact; else it may differ from the checkpoint's tick on."""
-    sw = MemorySwarm(P, hub=True, checkpoints=True)
+    close) and, in lockstep, whether anyone's wait for a tick's states (0.4
+    of the deadline, less a margin for the messages) may have ended while the
+    world was down: waits stop once the world's token is gone, at most a
+    lease (1 s) after it stopped, so only a shorter wait than that can end;
+    then the run may differ from the checkpoint's tick on."""
+    sw = MemorySwarm(P, hub=True, checkpoints=True, deadline=deadline)
     sw.run(until=lambda: sw.world.step.t >= 20)
     cp = sw.world.checkpoint()
     assert cp.wall == sw.world.closed_at == sw.clock.now, "a checkpoint is written as its tick closes"
@@ -170,15 +177,20 @@ def test_a_resumed_world_says_whether_its_run_is_still_the_simulators(down: floa
     sw.run(until=lambda: sw.world.step.t >= 21)
     (resume,) = [r for r in sw.records.records if r.get("event") == "world_resume"]
     detail = resume["detail"]
-    assert detail["from_tick"] == 20 and detail["down_s"] == pytest.approx(down) and detail["wait_s"] == 0.4
+    wait = 0.4 * deadline
+    assert detail["from_tick"] == 20 and detail["down_s"] == pytest.approx(down) and detail["wait_s"] == wait
     log = sw.processes["world"].log.lines[0]
-    if down < 0.35:
+    if exact:
         assert detail["exact"] is True and "may_differ_from" not in detail and "why" not in detail
         assert log.endswith("agent(s) alive"), log
     else:
         assert detail["exact"] is False and detail["may_differ_from"] == 20
-        assert detail["why"].startswith(f"down {down:.2f} s, longer than the 0.4 s the hub and agents wait")
+        assert detail["why"].startswith(
+            f"down {down:.2f} s, its token may outlive it by a lease (1 s), more than the {wait:g} s"
+        )
         assert detail["why"] in log
+    sw.run()
+    assert [r["t"] for r in sw.ticks()] == list(range(P.steps)), "and every tick is logged once"
 
 
 def test_a_checkpoint_holds_the_time_its_tick_closed(tmp_path: Path, saved: list[Checkpoint]) -> None:
@@ -187,3 +199,21 @@ def test_a_checkpoint_holds_the_time_its_tick_closed(tmp_path: Path, saved: list
     loaded = checkpoint.load(path, P, SWARM)
     assert loaded is not None and loaded.wall == saved[-1].wall
     assert [cp.wall for cp in saved] == sorted(cp.wall for cp in saved)
+
+
+def test_a_resumed_worlds_summary_times_the_whole_run_not_only_its_own_part() -> None:
+    sw = MemorySwarm(P, hub=False, checkpoints=True)
+    sw.run(until=lambda: sw.world.step.t >= 20)
+    first = sw.world.started + sw.world.wall_offset  # Unix time of tick 0
+    sw.stop("world")
+    sw.bus.pump()
+    sw.clock.now += 7.0  # down for 7 s
+    sw.start_world(checkpoint.decode(sw.saved.latest, P, SWARM))
+    resumed_at = sw.clock.now
+    sw.run(until=lambda: sw.world.done)
+    world = sw.world
+    assert world.started == pytest.approx(resumed_at, abs=1.0), "this instance began after the restart"
+    whole = world.ended + world.wall_offset - first
+    assert world.summary()["seconds"] == pytest.approx(whole) and whole >= 7.0 + (world.ended - world.started)
+    again = checkpoint.decode(world.checkpoint().encode(), P, SWARM)
+    assert again.started_wall == pytest.approx(first), "the next instance would time it the same way"

@@ -3,17 +3,14 @@
 Each case runs `zswarm.cli.main(argv)` in this process (they all fail before
 anything opens a session or starts a process), in a scratch directory that
 holds the bad files below. The cases that must really start (a router that
-cannot bind, a session Zenoh refuses to open) run as subprocesses, ended by
-their pid.
+cannot bind, a session Zenoh refuses to open) are integration tests
+(tests/integration/test_cli_start_errors.py).
 """
 
 from __future__ import annotations
 
 import shlex
 import signal
-import socket
-import subprocess
-import sys
 from collections.abc import Iterator
 from pathlib import Path
 
@@ -88,6 +85,18 @@ CASES: list[tuple[str, int, str]] = [
     ("sweep --grid k=2 --out results.jsonl", 2, "results.jsonl holds a line that is not a zswarm result"),
     ("up --run-dir afile/run --agents 3 --k 2", 1, "afile/run: a part of this path is a file"),
     ("up --run-dir afile --agents 3 --k 2", 1, "afile: exists and is not a directory"),
+    (f"world --checkpoint /proc/x/y {C}", 2, "--checkpoint /proc/x/y: the directory /proc/x does not exist"),
+    (
+        f"world --summary /proc/x/s.json {C}",
+        2,
+        "--summary /proc/x/s.json: the directory /proc/x does not exist",
+    ),
+    (f"world --summary confdir {C}", 2, "--summary confdir: is a directory, not a file"),
+    (f"world --summary afile/s.json {C}", 2, "--summary afile/s.json: afile is a file, not a directory"),
+    (f"world --checkpoint /proc/self/w.ckpt {C}", 2, "no file can be written in /proc/self"),
+    (f"agent --id 0 --connect-timeout nan {C}", 2, "--connect-timeout=nan is not allowed"),
+    (f"topic list --connect-timeout 0 {C}", 2, "--connect-timeout=0.0 is not allowed"),
+    ("fault . kill agent/1 --connect-timeout -1", 2, "--connect-timeout=-1.0 is not allowed"),
     (f"monitor --log confdir {C}", 1, "confdir: is a directory"),
     (f"monitor --log afile/x.jsonl {C}", 1, "afile: exists and is not a directory"),
     ("reproduce --out afile/x --quick --allow-dirty --report-only", 1, "afile/x: a part of this path"),
@@ -197,13 +206,16 @@ def nothing_starts(monkeypatch: pytest.MonkeyPatch) -> None:
     case at once instead of serving forever inside the test process."""
     import zenoh
 
-    from zswarm.net import up
+    from zswarm.launch import supervise
+    from zswarm.repro import command
 
     def refuse(*args: object, **kwargs: object) -> None:
         raise Started("a Zenoh session or a process was started")
 
     monkeypatch.setattr(zenoh, "open", refuse)
-    monkeypatch.setattr(up.Children, "start", refuse)
+    monkeypatch.setattr(supervise.Children, "start", refuse)
+    # The checkout's state (git) is not what a bad command line is about.
+    monkeypatch.setattr(command, "code_state", lambda: ("git 0000000", False))
 
 
 @pytest.fixture(autouse=True)
@@ -259,73 +271,11 @@ def test_a_bug_still_shows_its_traceback(monkeypatch: pytest.MonkeyPatch) -> Non
         cli.main(["sim"])
 
 
-# --- cases that must really start a process ---------------------------------
-
-
-def zswarm(args: list[str], cwd: Path, timeout: float = 60.0) -> tuple[int, str, str]:
-    """Run `zswarm ARGS` to its end; ended by its pid if it outlives `timeout`."""
-    proc = subprocess.Popen(
-        [sys.executable, "-m", "zswarm.cli", *args],
-        cwd=cwd,
-        stdout=subprocess.PIPE,
-        stderr=subprocess.PIPE,
-        text=True,
-        stdin=subprocess.DEVNULL,
-    )
+def test_a_command_started_with_sigint_ignored_takes_it_back(capsys: pytest.CaptureFixture[str]) -> None:
+    previous = signal.signal(signal.SIGINT, signal.SIG_IGN)  # as a shell's background job inherits it
     try:
-        out, err = proc.communicate(timeout=timeout)
+        assert cli.main(["sim", "--agents", "3", "--k", "1", "--steps", "2", "--json"]) == 0
+        assert signal.getsignal(signal.SIGINT) is signal.default_int_handler
     finally:
-        if proc.poll() is None:
-            proc.kill()
-            proc.communicate()
-    return proc.returncode, out, err
-
-
-@pytest.fixture
-def busy_port() -> Iterator[int]:
-    with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as s:
-        s.bind(("127.0.0.1", 0))
-        s.listen()
-        yield int(s.getsockname()[1])
-
-
-@pytest.mark.integration
-def test_router_port_in_use(scratch: Path, busy_port: int) -> None:
-    code, _, err = zswarm(["router", "--listen", f"tcp/127.0.0.1:{busy_port}"], scratch)
-    assert code == 1 and "Traceback" not in err
-    assert f"zswarm router: error: the router cannot start on tcp/127.0.0.1:{busy_port}: " in err
-    assert "Address already in use" in err and ".rs:" not in err
-
-
-@pytest.mark.integration
-def test_router_address_not_on_this_machine(scratch: Path) -> None:
-    # 192.0.2.0/24 is reserved for documentation: never an address of this machine
-    code, _, err = zswarm(["router", "--listen", "tcp/192.0.2.1:7447"], scratch)
-    assert code == 1 and "Traceback" not in err
-    assert "the router cannot start on tcp/192.0.2.1:7447: " in err
-    assert "Cannot assign requested address" in err
-
-
-@pytest.mark.integration
-def test_router_auth_file_missing(scratch: Path) -> None:
-    args = ["router", "--listen", "tcp/127.0.0.1:0", "--zenoh-config", "nodict.json5"]
-    code, _, err = zswarm(args, scratch)
-    assert code == 1 and "Traceback" not in err
-    assert "the router cannot start on tcp/127.0.0.1:0: " in err and "dictionary file" in err
-
-
-@pytest.mark.integration
-def test_node_that_cannot_listen(scratch: Path) -> None:
-    args = ["agent", "--id", "0", "--listen", "tcp/192.0.2.1:7447", "--connect", "tcp/127.0.0.1:1"]
-    code, _, err = zswarm(args, scratch)
-    assert code == 1 and "Traceback" not in err
-    assert "zswarm agent: error: Zenoh: " in err and "tcp/192.0.2.1:7447" in err
-
-
-@pytest.mark.integration
-def test_up_whose_router_cannot_bind(scratch: Path, busy_port: int) -> None:
-    args = ["up", "--listen", f"tcp/127.0.0.1:{busy_port}", "--agents", "3", "--k", "2", "--run-dir", "run"]
-    code, out, err = zswarm(args, scratch)
-    assert code == 1 and "Traceback" not in out + err
-    assert "zswarm up: error: the router did not start" in out and "router.log" in out
-    assert "Address already in use" in out  # the router's own reason, quoted from its log
+        signal.signal(signal.SIGINT, previous)
+    capsys.readouterr()

@@ -9,6 +9,7 @@ from pathlib import Path
 import pytest
 
 from zswarm.dash import command
+from zswarm.launch import up
 from zswarm.params import ParamError, Params
 
 
@@ -43,15 +44,22 @@ def test_a_run_directory_without_parameters_is_refused(tmp_path: Path) -> None:
 
 
 def test_the_command_line_of_up_parses(tmp_path: Path) -> None:
-    common = ["--swarm", "lab", "--lease-ms", "500", "--config", "p.toml"]
-    argv = command.up_argv("tcp/127.0.0.1:7000", common, tmp_path, 8080, controls=True)
+    from zswarm.launch.from_flags import Setting, up_plan
+
+    parser = argparse.ArgumentParser()
+    up.configure(parser)
+    flags = ["--swarm", "lab", "--lease-ms", "500", "--dash", "--dash-port", "8080", "--dash-controls"]
+    plan = up_plan(parser.parse_args(flags), Params(n_agents=3, k=2), Setting(tmp_path, router_port=7000))
+    dash = plan.find("dash")
+    assert dash is not None
+    argv = plan.argv(dash)
     assert argv[0] == "dash"
     args = parse([*argv[1:], "--exit-with-parent"])
     assert (args.swarm, args.connect, args.lease_ms, args.config) == (
         "lab",
         ["tcp/127.0.0.1:7000"],
         500,
-        "p.toml",
+        str(tmp_path / "params.toml"),
     )
     assert (args.port, args.controls, args.run_dir, args.exit_with_parent) == (
         8080,

@@ -9,8 +9,8 @@ from typing import Any
 
 import pytest
 
+from zswarm import wire
 from zswarm.dash.frames import Frame, FrameError, frame_from_json, frame_of_tick, frame_to_json, neighbours
-from zswarm.net import wire
 
 
 def frame(**kw: Any) -> Frame:

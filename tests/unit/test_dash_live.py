@@ -8,10 +8,10 @@ from typing import Any
 
 import numpy as np
 
+from zswarm import testing, wire
 from zswarm.core import agents as core_agents
 from zswarm.dash.frames import nearest
 from zswarm.dash.live import MAX_SELECTED, LiveView
-from zswarm.net import wire
 from zswarm.params import Params
 
 EMPTY = wire.NONE_STAMP
@@ -21,12 +21,11 @@ KEYS = wire.Keys("lv")
 
 def tick(t: int, late: tuple[int, ...] = (), **kw: Any) -> bytes:
     base: dict[str, Any] = dict(
-        t=t, ids=(0, 1, 2, 3), x=(1.0, 1.0, 2.0, 1.0, 1.0, 3.0, 9.0, 9.0), s=(False, True, False, False),
+        ids=(0, 1, 2, 3), x=(1.0, 1.0, 2.0, 1.0, 1.0, 3.0, 9.0, 9.0), s=(False, True, False, False),
         y=(5.0, 5.0), covered=(False,), engaged=1, covered_sum=t, engaged_sum=2 * t, steps=t + 1,
         late=late, duration=0.004, lockstep=True, final=False, dropped={},
     )  # fmt: skip
-    base.update(kw)
-    return wire.Tick(**base).encode()
+    return testing.tick(t, **{**base, **kw}).encode()
 
 
 def view() -> LiveView:
@@ -108,12 +107,12 @@ def test_events_become_run_log_records_and_go_with_one_frame() -> None:
 
 def state(i: int, t: int, own: tuple[float, float, int], offer: tuple[float, float, int]) -> bytes:
     x = {0: (1.0, 1.0), 1: (2.0, 1.0), 2: (1.0, 3.0), 3: (9.0, 9.0)}[i]
-    return wire.State(t=t, id=i, x=x, a_r=3.5, s=False, own=own, offer=offer).encode()
+    return testing.state(i, t, x, a_r=3.5, s=False, own=own, offer=offer).encode()
 
 
 def bundle(t: int, offers: dict[int, tuple[float, float, int]]) -> bytes:
     states = [wire.decode_state(state(i, t, o, o), i, 25.0, 4) for i, o in offers.items()]
-    return wire.Bundle.of(t, states).encode()
+    return testing.bundle(t, states).encode()
 
 
 def test_only_selected_agents_get_detail_and_at_most_a_few() -> None:

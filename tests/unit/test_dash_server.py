@@ -109,9 +109,22 @@ def test_page_and_files_are_served_and_nothing_comes_from_elsewhere() -> None:
             assert (await client.get(ref)).status == 200
         assert (await client.get("/static/../server.py")).status in (403, 404)
 
+        icon = await client.get("/favicon.ico")
+        assert icon.status == 200 and icon.content_type == "image/svg+xml"
+
     with_client(DashServer(FastSource(0)), body)
-    for path in STATIC.iterdir():  # no CDN, no font or script from elsewhere
-        assert "http://" not in path.read_text() and "https://" not in path.read_text(), path
+    # No CDN, no font, script or style from elsewhere: nothing fetches an address off this server
+    # (an SVG namespace or a licence's address is no fetch).
+    fetch = re.compile(
+        r"""(?:src|href)\s*=\s*["']?(?:https?:)?//|url\(\s*["']?(?:https?:)?//|@import|"""
+        r"""fetch\(\s*["'](?:https?:)?//|XMLHttpRequest|new\s+WebSocket\(\s*["']wss?://"""
+    )
+    files = [path for path in STATIC.rglob("*") if path.is_file()]
+    assert {p.name for p in files} >= {"index.html", "dash.js", "plots.js", "find.js", "uPlot.iife.min.js",
+                                       "uPlot.LICENSE", "favicon.svg"}  # fmt: skip
+    for path in files:
+        assert not fetch.search(path.read_text()), path
+    assert "MIT License" in (STATIC / "vendor" / "uPlot.LICENSE").read_text()
 
 
 def test_frames_are_coalesced_to_the_rate_and_no_event_is_lost() -> None:

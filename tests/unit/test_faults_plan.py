@@ -82,6 +82,13 @@ def test_chaos_is_repeatable_and_has_its_rate() -> None:
         ('[[fault]]\nat_tick = 5\nat_s = 1.0\naction = "kill"\ntarget = "world"', "exactly one"),
         ('[[fault]]\nat_tick = -1\naction = "kill"\ntarget = "world"', "field at_tick"),
         ('[[fault]]\nat_tick = 1.5\naction = "kill"\ntarget = "world"', "field at_tick: must be an integer"),
+        (
+            '[[fault]]\nat_tick = 99999999999999999999\naction = "kill"\ntarget = "world"',
+            "field at_tick: must be in",
+        ),
+        ('[[fault]]\nat_s = 1e300\naction = "kill"\ntarget = "world"', "field at_s: must be in"),
+        ('[[fault]]\nat_s = nan\naction = "kill"\ntarget = "world"', "field at_s: must be a number"),
+        ('[[fault]]\nat_tick = 5\naction = "freeze"\ntarget = "hub"\nduration_s = 1e300', "field duration_s"),
         ('[[fault]]\nat_tick = 5\naction = "kill"\ntarget = "agents:1,x"', "field target"),
         ('[[fault]]\nat_tick = 5\naction = "kill"\ntarget = "agents:1,1"', "distinct"),
         ('[[fault]]\nat_tick = 5\naction = "kill"\ntarget = "fraction:1.5"', "field target"),

@@ -2,16 +2,17 @@
 
 from __future__ import annotations
 
+import argparse
 import json
 import os
 from pathlib import Path
 
 import pytest
 
-from zswarm.inspect import top
+from zswarm import wire
+from zswarm.inspect import top, topic
 from zswarm.inspect.decode import Decoder, absolute, message_name, writer
 from zswarm.inspect.topic import report
-from zswarm.net import wire
 from zswarm.params import ParamError, Params
 
 K = wire.Keys("lab")
@@ -109,10 +110,11 @@ def test_top_tabulates_processes_with_their_ticks_cpu_and_refusals(tmp_path: Pat
     rows = {line.split()[0]: line.split() for line in lines[2:]}
     assert (
         rows["world"][1:4] == ["yes", "40", "-"]
-        and float(rows["world"][4]) >= 0
-        and rows["world"][6] == "late_cmd=2"
+        and float(rows["world"][5]) >= 0
+        and rows["world"][7] == "late_cmd=2"
     )
-    assert rows["agent/0"] == ["agent/0", "yes", "37", "3", "-", "-", "time=1"]  # its pid is not on this host
+    assert rows["agent/0"][:4] == ["agent/0", "yes", "37", "3"] and float(rows["agent/0"][4]) >= 0
+    assert rows["agent/0"][5:] == ["-", "-", "time=1"]  # its pid is not on this host
     assert rows["agent/1"][:3] == ["agent/1", "no", "-"]
     assert list(rows) == ["world", "agent/0", "agent/1"]
 
@@ -123,3 +125,69 @@ def test_top_refuses_a_run_dir_without_processes(tmp_path: Path) -> None:
     (tmp_path / "processes.json").write_text('[{"pid": 3}]')
     with pytest.raises(ParamError, match="name and pid"):
         top.read_pids(tmp_path)
+
+
+def test_echo_records_are_the_wire_schemas_object_view_or_the_refusal() -> None:
+    d = Decoder(K)
+    cmd = wire.Cmd(3, 1, (0.1, 0.0), True).encode()
+    data = {"t": 3, "id": 1, "v0": 0.1, "v1": 0.0, "s": True}
+    assert d.record(K.cmd(1), cmd) == {"key": K.cmd(1), "message": "Cmd", "data": data}
+    got = d.record(K.cmd(2), cmd)
+    assert got["refused"]["reason"] == "id" and got["bytes"] == len(cmd) and "data" not in got
+    # What echo prints, pub takes: the same bytes again.
+    from zswarm.wire import schema
+
+    assert schema.from_object("Cmd", json.loads(json.dumps(d.record(K.cmd(1), cmd)["data"]))) == cmd
+
+
+def test_a_window_report_counts_bytes_over_the_time_it_covers() -> None:
+    # Ten messages of 100 B at 10 Hz heard in the first second of a 5 s window: 1 kB/s, not 0.2 kB/s.
+    samples = [(10.0 + 0.1 * q, 100, "k") for q in range(10)]
+    r = topic.window_record("k", samples, 1.0)
+    assert r["bytes_per_s"] == pytest.approx(1000.0) and r["rate_hz"] == pytest.approx(10.0)
+    assert r["interval_ms"]["min"] == pytest.approx(100.0)
+    assert r["bytes"] == {"mean": 100, "min": 100, "max": 100}
+    assert topic.window_record("k", [], 2.0) | {"key": "k"} == {
+        "key": "k", "window_s": 2.0, "messages": 0, "keys": 0, "bytes_per_s": 0.0, "bytes": None,
+        "rate_hz": None, "interval_ms": None}  # fmt: skip
+    assert topic.bw_report("k", samples, 1.0) == (
+        "k: 1.00 kB/s from 10 messages in 1 s  size mean 0.10 kB min 0.10 kB max 0.10 kB")  # fmt: skip
+
+
+def call_topic(*argv: str) -> int:
+    parser = argparse.ArgumentParser()
+    topic.configure(parser)
+    return topic.run(parser.parse_args(list(argv)))
+
+
+def test_pub_refuses_a_message_the_swarm_would_refuse_and_a_secure_router_without_credentials() -> None:
+    cmd = json.dumps({"t": 3, "id": 1, "v0": 0.1, "v1": 0.0, "s": True})
+    with pytest.raises(ParamError, match="needs credentials allowed to write zswarm/lab/agent/1/cmd"):
+        call_topic("pub", "agent/1/cmd", cmd, "--swarm", "lab", "--connect", "tls/127.0.0.1:1")
+    with pytest.raises(ParamError, match="not a Cmd for zswarm/lab/agent/2/cmd: id: Cmd carries agent id 1"):
+        call_topic("pub", "agent/2/cmd", cmd, "--swarm", "lab", "--connect", "tcp/127.0.0.1:1")
+    with pytest.raises(ParamError, match="lacks v1, s"):
+        call_topic("pub", "agent/1/cmd", '{"t": 3, "id": 1, "v0": 0.1}', "--swarm", "lab")
+    with pytest.raises(ParamError, match="is a key expression"):
+        call_topic("pub", "agent/*/cmd", cmd, "--swarm", "lab")
+    with pytest.raises(ParamError, match="carries no message"):
+        call_topic("pub", "agent/1/speed", cmd, "--swarm", "lab")
+
+
+def test_top_as_json_lines_and_its_lag_is_against_the_worlds_tick_when_reported() -> None:
+    now = [50.0]
+    table = top.Table(K, Decoder(K), {}, clock=lambda: now[0])
+    tick = wire.Tick(40, (0,), (1.0, 1.0), (False,), (5.0, 5.0), (False,), 0, 0, 0, 41, (), 0.01, True, False,
+                     {})  # fmt: skip
+    table.on_message(K.tick, tick.encode())
+    table.on_message(K.stats(0), wire.Stats("agent/0", 40, {}).encode())  # up to date when it said so
+    later = wire.Tick(**{**{f: getattr(tick, f) for f in tick.__slots__}, "t": 140})
+    now[0] = 51.5
+    table.on_message(K.tick, later.encode())  # 100 ticks on, agent 0 silent since: not behind, 1.5 s ago
+    table.on_message(K.stats(1), wire.Stats("agent/1", 130, {"time": 2}).encode())
+    records = {r["process"]: r for r in table.records()}
+    assert records["agent/0"] == {
+        "process": "agent/0", "alive": None, "tick": 40, "world_tick": 140, "behind": 0, "ago_s": 1.5,
+        "cpu_pct": None, "rss_mib": None, "refused": {}}  # fmt: skip
+    assert records["agent/1"]["behind"] == 10 and records["agent/1"]["refused"] == {"time": 2}
+    assert records["world"]["behind"] is None and json.loads(json.dumps(list(records.values())))

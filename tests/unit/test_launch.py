@@ -3,8 +3,6 @@
 from __future__ import annotations
 
 import argparse
-import subprocess
-import sys
 from pathlib import Path
 
 import pytest
@@ -48,10 +46,29 @@ host = "r{{id}}"
 ROUTER = '[router]\nhost = "laptop"\nlisten = ["tcp/0.0.0.0:7447"]\n'
 
 
-def write(tmp_path: Path, mode: str = "routed", router: str = ROUTER, extra: str = "", top: str = "") -> Path:
+def write(tmp_path: Path, mode: str = "routed", router: str = ROUTER, extra: str = "",
+          top: str = "secure = false\n") -> Path:  # fmt: skip
+    """A plan of four hosts: open (secure = false) unless `top` says otherwise."""
     path = tmp_path / "plan.toml"
     path.write_text(top + BASE.format(mode=mode, router=router, extra=extra))
     return path
+
+
+def test_a_plan_reaching_other_machines_is_secure_unless_it_says_secure_false(tmp_path: Path) -> None:
+    p = plan.load(write(tmp_path, router=SECURE_ROUTER, top=""))  # four hosts, nothing said
+    assert p.secure_dir == (tmp_path / "plan.secure").resolve() and p.router_endpoint() == "tls/10.0.0.1:7447"
+    assert p.warning is None
+    with pytest.raises(LaunchError, match=r"listens on tls/ endpoints \(secure by default"):
+        plan.load(write(tmp_path, top=""))  # its router on tcp/0.0.0.0
+    with pytest.raises(LaunchError, match="secure unless it says secure = false, and a secure plan needs"):
+        plan.load(write(tmp_path, mode="peer", router="", top=""))
+    said = plan.load(write(tmp_path))  # secure = false: open, and said at every start
+    assert said.secure_dir is None and "open swarm (it has 4 hosts" in (said.warning or "")
+    one = ROOT / "deploy" / "launch" / "one-machine.toml"  # one host on loopback: as easy as ever
+    assert plan.load(one).secure_dir is None and plan.load(one).warning is None
+    wide = tmp_path / "wide.toml"  # one host, but its router listens on every interface
+    wide.write_text(one.read_text().replace("[router]\n", '[router]\nlisten = ["tls/0.0.0.0:7447"]\n', 1))
+    assert plan.load(wide).secure_dir is not None
 
 
 def test_the_deploy_examples_are_good_plans() -> None:
@@ -60,6 +77,7 @@ def test_the_deploy_examples_are_good_plans() -> None:
         "one-machine-secure.toml",
         "robots-routed.toml",
         "robots-peer.toml",
+        "turtlebots.toml",
     }
     for path in PLANS:
         p = plan.load(path)
@@ -171,7 +189,7 @@ def test_a_secure_plan_gives_every_process_its_credentials_on_tls(tmp_path: Path
     [
         ("peer", "", "secure = true\n", 'field secure: needs mode = "routed"'),
         ("routed", ROUTER, "secure = true\n", "[router], field listen: a secure plan's router listens on"),
-        ("routed", SECURE_ROUTER, 'secure_dir = "keys"\n', "field secure_dir: only a plan with secure ="),
+        ("routed", SECURE_ROUTER, 'secure = false\nsecure_dir = "keys"\n', "field secure_dir: only a plan"),
         ("routed", SECURE_ROUTER, 'secure = "yes"\n', "field secure: must be true or false"),
     ],
 )
@@ -240,7 +258,7 @@ def test_up_makes_a_secure_plans_files_on_the_routers_host_and_a_robot_needs_the
 def test_a_bad_plan_is_refused_naming_the_entry_and_field(
     tmp_path: Path, edit: tuple[str, str], named: str
 ) -> None:
-    text = BASE.format(mode="routed", router=ROUTER, extra="")
+    text = "secure = false\n" + BASE.format(mode="routed", router=ROUTER, extra="")
     assert edit[0] in text
     path = tmp_path / "plan.toml"
     path.write_text(text.replace(edit[0], edit[1], 1))
@@ -254,7 +272,7 @@ def test_peer_plans_refuse_what_only_peers_or_multicast_take(tmp_path: Path) -> 
         plan.load(write(tmp_path, extra="[peer]\nport = 9000\n"))
     with pytest.raises(LaunchError, match="field interface: must be the network interface"):
         plan.load(write(tmp_path, "peer", extra='[peer]\nscouting = "multicast"\n'))
-    text = BASE.format(mode="peer", router="", extra="[peer]\nport = 9000\n").replace(
+    text = "secure = false\n" + BASE.format(mode="peer", router="", extra="[peer]\nport = 9000\n").replace(
         'host = "r{id}"', 'host = "laptop"'
     )
     path = tmp_path / "same.toml"
@@ -265,38 +283,14 @@ def test_peer_plans_refuse_what_only_peers_or_multicast_take(tmp_path: Path) -> 
         plan.load(path)
 
 
-def test_up_refuses_a_bad_plan_or_host_before_anything_starts(tmp_path: Path) -> None:
-    path = write(tmp_path)
-    run_dir = tmp_path / "run"
-    for extra, named in [
-        (["--host", "nowhere"], "--host nowhere: the plan"),
-        (["--agents", "5"], "--n-agents/--agents does not go with --plan"),
-        ([], "none of its hosts"),
-    ]:
-        argv = [
-            sys.executable,
-            "-m",
-            "zswarm.cli",
-            "up",
-            "--plan",
-            str(path),
-            "--run-dir",
-            str(run_dir),
-            *extra,
-        ]
-        done = subprocess.run(argv, capture_output=True, text=True, timeout=60)
-        assert done.returncode == 2 and named in done.stderr, done.stderr
-        assert not run_dir.exists()
-
-
 def test_up_with_only_a_plan_passes_the_flag_check_and_a_flag_the_plan_gives_does_not() -> None:
+    from zswarm.launch import up
     from zswarm.launch.start import check_up_flags
-    from zswarm.net import up
 
     parser = argparse.ArgumentParser()
     up.configure(parser)
-    check_up_flags(parser.parse_args(["--plan", "lab.toml", "--host", "laptop", "--quiet"]))
+    check_up_flags(parser.parse_args(["--plan", "lab.toml", "--host", "laptop", "--quiet"]), up.configure)
     for flag, named in ((["--report"], "--report/--no-report"), (["--no-report"], "--report/--no-report"),
                         (["--agents", "7"], "--n-agents/--agents")):  # fmt: skip
         with pytest.raises(LaunchError, match=f"^{named} does not go with --plan"):
-            check_up_flags(parser.parse_args(["--plan", "lab.toml", *flag]))
+            check_up_flags(parser.parse_args(["--plan", "lab.toml", *flag]), up.configure)

@@ -5,15 +5,17 @@ from __future__ import annotations
 
 import json
 import math
+import threading
 from dataclasses import replace
 from typing import Any
 
-from zswarm.net import wire
+from zswarm import testing, wire
 from zswarm.net.monitor_logic import (
     HISTORY,
     HISTORY_ATTEMPTS,
     HISTORY_RETRY,
     HISTORY_TIMEOUT,
+    MAX_PENDING,
     RECORD,
     UNTRUSTED_BURST,
     MonitorLogic,
@@ -22,8 +24,9 @@ from zswarm.net.monitor_logic import (
     read_resume,
 )
 from zswarm.net.monitor_node import wire_monitor
-from zswarm.net.transport import MemoryBus, Out
+from zswarm.net.transport import Out
 from zswarm.params import Params
+from zswarm.testing import MemoryBus
 
 P = Params(n_agents=2, k=1, arena=8.0, n_targets=2, steps=10)
 KEYS = wire.Keys("s")
@@ -37,10 +40,10 @@ def run_ticks(n: int = P.steps) -> list[wire.Tick]:
         covered = (t % 2 == 0, t % 3 == 0)
         s = (t % 4 == 0, True)
         cs, es = cs + sum(covered), es + sum(s)
-        tick = wire.Tick(t=t, ids=(0, 1), x=(1.0, 1.0, 2.0, 2.0), s=s, y=(3.0, 3.0, 4.0, 4.0),
-                         covered=covered, engaged=sum(s), covered_sum=cs, engaged_sum=es, steps=t + 1,
-                         late=(), duration=0.01, lockstep=True, final=t == P.steps - 1,
-                         dropped={})  # fmt: skip
+        tick = testing.tick(t, ids=(0, 1), x=(1.0, 1.0, 2.0, 2.0), s=s, y=(3.0, 3.0, 4.0, 4.0),
+                            covered=covered, engaged=sum(s), covered_sum=cs, engaged_sum=es, steps=t + 1,
+                            late=(), duration=0.01, lockstep=True, final=t == P.steps - 1,
+                            dropped={})  # fmt: skip
         out.append(tick)
     return out
 
@@ -98,12 +101,61 @@ def test_a_replayed_tick_is_never_logged_and_is_recorded_as_untrusted() -> None:
     feed(m, TICKS[:4])
     same = feed(m, [TICKS[1]], now=2.0)  # exactly as logged: a repeat (a resumed world makes them)
     assert same == [] and m.untrusted == {"repeat": 1}
-    altered = replace(TICKS[2], covered_sum=TICKS[2].covered_sum - 1, covered=(False, False))
+    altered = replace(TICKS[2], covered_sum=TICKS[2].covered_sum + 5)  # follows no tick logged
     out = feed(m, [altered], now=2.0)
     (ev,) = events(out, "untrusted_tick")
     assert logged(out) == [] and ev["detail"]["reason"] == "replay" and ev["t"] == 2
     assert m.drops.as_dict() == {"repeat": 1, "replay": 1}
     assert logged(feed(m, [TICKS[4]])) == [4]  # and the run goes on
+
+
+def forged_after(real: wire.Tick) -> wire.Tick:
+    """A forger's tick after `real`, whose sums add up: everyone engaged, nothing covered."""
+    return replace(TICKS[real.t + 1], s=(True, True), engaged=2, covered=(False, False),
+                   covered_sum=real.covered_sum, engaged_sum=real.engaged_sum + 2)  # fmt: skip
+
+
+def test_a_forged_tick_that_comes_first_never_stops_the_real_ones_that_follow() -> None:
+    m = monitor()
+    feed(m, TICKS[:3])
+    forged = forged_after(TICKS[2])
+    assert forged != TICKS[3] and logged(feed(m, [forged])) == [3]  # it cannot be told from the real one
+    out = feed(m, [TICKS[3]])  # the real one: a conflict, kept as a rival
+    (ev,) = events(out, "tick_conflict")
+    assert logged(out) == [] and ev["t"] == 3 and ev["detail"]["reason"] == "conflict"
+    out = feed(m, TICKS[4:])  # the world's chain goes on from its own tick 3
+    assert logged(out) == list(range(4, 10)) and m.done
+    assert events(out, "end")[0]["xi"] == TICKS[-1].covered_sum / 20  # the world's own result
+    assert m.untrusted == {"conflict": 2}
+
+
+def test_a_forger_of_every_tick_for_a_while_leaves_the_run_ending_as_the_worlds() -> None:
+    m = monitor()
+    feed(m, TICKS[:1])
+    out: list[Out] = []
+    for real in TICKS[:6]:  # each forged tick first, built on the real one before it
+        out += feed(m, [forged_after(real), TICKS[real.t + 1]])
+    assert events(out, "tick_conflict") and not events(out, "untrusted_tick")
+    out = feed(m, TICKS[7:])  # the forger stops
+    end = events(out, "end")[0]
+    assert logged(out) == [7, 8, 9] and (end["xi"], end["theta"]) == (TICKS[-1].covered_sum / 20,
+                                                                       TICKS[-1].engaged_sum / 20)
+
+
+def test_ticks_forged_far_ahead_never_keep_the_next_real_ones_out() -> None:
+    long_run = Params(n_agents=2, k=1, arena=8.0, n_targets=2, steps=10**6)
+    m = MonitorLogic(long_run, KEYS, 0.0)
+    m.start("s", WALL0)
+    real = [replace(tk, final=False) for tk in TICKS]
+    feed(m, real[:2])
+    # A forger fills what the monitor holds ahead with ticks that could be
+    # real (their gap is being asked of the world's history meanwhile).
+    feed(m, [replace(real[5], t=t, steps=t + 1) for t in range(1000, 1000 + MAX_PENDING)])
+    assert sum(map(len, m.pending.values())) == MAX_PENDING and m.asking
+    feed(m, [real[3]])  # the world's own tick, ahead of tick 2: held, the farthest forged one dropped
+    assert 3 in m.pending and 1000 + MAX_PENDING - 1 not in m.pending
+    out = m.on_history(KEYS.history, history(0, 3, [real[2]]), 2.0)
+    assert logged(out) == [2, 3]
 
 
 def test_impossible_numbers_are_refused_whatever_came_before() -> None:
@@ -241,7 +293,7 @@ def test_every_event_is_logged_as_it_comes_between_the_ticks() -> None:
     assert seq == [0, 1, 2, 3, "fault_kill", 4, "agent_leave"]
     assert events(out, "fault_kill")[0] == {"event": "fault_kill", "t": 3, "wall": 1234.5, "source": "up",
                                             "subject": "agent/1", "detail": {"signal": 9}}  # fmt: skip
-    unknown = wire.Event(-1, 1.0, "agent/1", "process_exit", "agent/1", {})
+    unknown = wire.Event(-1, 1.0, "agent/1", "quarantine", "agent/1", {})
     assert events(m.on_event(KEYS.event("agent/1"), unknown.encode(), 1.0))[0]["t"] is None
     refused = [
         (KEYS.event("world"), wire.Event(1, 1.0, "world", "end", "world", {})),  # poses as the end record
@@ -326,3 +378,77 @@ def test_the_driver_asks_the_worlds_history_over_the_transport() -> None:
     pub.put(TICKS[7].encode())
     bus.pump()
     assert recs.got[-1]["t"] == 7
+
+
+def test_a_live_tick_logged_while_a_fills_records_are_written_is_written_after_them() -> None:
+    """The reactor publishes a callback's outputs after its lock is released:
+    a live tick that follows the fill can be logged on Zenoh's thread while
+    the history thread is still writing the fill's records. The log keeps
+    the logic's order all the same."""
+    bus = MemoryBus()
+    world = bus.transport()
+    world.queryable(KEYS.history, lambda payload: [history(0, 6, TICKS[3:7])])
+    pub = world.publisher(KEYS.tick, None)  # type: ignore[arg-type]
+    lines = log_lines(START, *(tick_record(tk) for tk in TICKS[:3]))
+    m = MonitorLogic(P, KEYS, 0.0, resume=read_resume(lines, "s", P))
+
+    def live_tick() -> None:  # Zenoh's thread, meanwhile: the live tick after the fill
+        pub.put(TICKS[7].encode())
+        bus.pump()
+
+    class Slow:
+        """The log file, written to when the first filled tick is: the live tick comes then."""
+
+        def __init__(self) -> None:
+            self.got: list[dict[str, Any]] = []
+
+        def put(self, payload: bytes) -> None:
+            rec = json.loads(payload)
+            self.got.append(rec)
+            if rec.get("t") == 3 and "event" not in rec:
+                other = threading.Thread(target=live_tick)
+                other.start()
+                other.join(5.0)
+
+    class Keep:
+        def put(self, payload: bytes) -> None:
+            pass
+
+    recs = Slow()
+    r = wire_monitor(m, bus.transport(), Keep(), recs, Keep(), "s", lambda: 0.0)
+    r.turn()  # asks; the in-memory bus answers in this thread
+    bus.pump()
+    assert [x.get("event", x.get("t")) for x in recs.got] == ["monitor_resume", 3, 4, 5, 6, 7, "gap"]
+
+
+def test_a_service_whose_token_goes_and_comes_back_is_logged_like_an_agent() -> None:
+    m = monitor()
+    hub = KEYS.hub_alive
+    assert m.on_service(hub, True, 1.0) == [], "seen for the first time: nothing to say"
+    m.on_tick(KEYS.tick, TICKS[0].encode(), 1.5)
+    (leave,) = records(m.on_service(hub, False, 2.0))
+    assert (leave["event"], leave["subject"], leave["t"], leave["source"]) == (
+        "service_leave",
+        "hub",
+        1,
+        "monitor",
+    )
+    assert leave["wall"] == WALL0 + 2.0
+    assert m.on_service(hub, False, 2.5) == [], "gone already"
+    (join,) = records(m.on_service(hub, True, 5.25))
+    assert (join["event"], join["subject"], join["detail"]) == ("service_join", "hub", {"down_s": 3.25})
+    assert m.on_service(KEYS.world_alive, False, 6.0) == [], "a world never seen up has not left"
+    assert m.on_service(KEYS.monitor_alive, False, 6.0) == [], "only the world, the hub and the router"
+
+
+def test_a_monitor_that_was_stopped_logs_its_stall_once_it_runs_again() -> None:
+    m = monitor(stall=2.0)
+    assert records(m.on_time(0.25)) == [] and records(m.on_time(1.9)) == []
+    (stall,) = records(m.on_time(5.0))
+    assert (stall["event"], stall["subject"], stall["detail"]) == (
+        "monitor_stall",
+        "monitor",
+        {"seconds": 3.1},
+    )
+    assert records(m.on_time(5.2)) == []
+    assert records(monitor().on_time(100.0)) == [], "without `stall` (a fake clock) never"

@@ -12,16 +12,16 @@ from typing import Any
 import numpy as np
 import pytest
 
+from zswarm import testing, wire
 from zswarm.core import agents as rules
 from zswarm.core.state import initial_agents, initial_world
-from zswarm.net import wire
 from zswarm.net.agent_logic import AgentLogic
 from zswarm.net.gather import StateStore
 from zswarm.net.hub_logic import HubLogic
 from zswarm.net.monitor_logic import RECORD, STATUS, MonitorLogic
 from zswarm.net.split import AgentStep, CandidateRows, WorldStep
 from zswarm.net.transport import LOG, Out
-from zswarm.net.world_logic import END_WAIT, HOLD_WAIT, Schedule, WorldLogic
+from zswarm.net.world_logic import END_WAIT, HOLD_WAIT, MONITOR_RETURN_WAIT, Schedule, WorldLogic
 from zswarm.params import Params
 from zswarm.sim import engine
 
@@ -31,16 +31,16 @@ NONE3 = (0.0, 0.0, wire.NONE_STAMP)
 
 
 def state(i: int, t: int, x: tuple[float, float] = (2.0, 2.0)) -> wire.State:
-    return wire.State(t, i, x, 2.0, False, NONE3, NONE3)
+    return testing.state(i, t, x)
 
 
 def obs(i: int, t: int, *, roster: tuple[int, ...] = (0, 1), joined: bool = False, lockstep: bool = True,
         wait: float = 0.5) -> bytes:  # fmt: skip
-    return wire.Obs(t, i, (1.0, 1.0), (), roster, joined, lockstep, wait).encode()
+    return testing.obs(i, t, roster=roster, joined=joined, lockstep=lockstep, wait=wait).encode()
 
 
 def bundle(t: int, ids: tuple[int, ...] = (1,)) -> bytes:
-    return wire.Bundle.of(t, [state(i, t) for i in ids]).encode()
+    return testing.bundle(t, [state(i, t) for i in ids]).encode()
 
 
 def kinds(out: list[Out]) -> list[str]:
@@ -216,16 +216,41 @@ def test_a_lockstep_agent_decides_once_every_state_is_in_or_at_its_deadline() ->
     a.on_obs(KEYS.obs(0), obs(0, 4), now=11.0)
     assert a.on_time(11.49) == [] and a.wake_at() == 11.5
     out = a.on_time(11.5)
-    assert kinds(out) == ["Cmd"] and out[0][1].t == 4  # type: ignore[attr-defined]
+    assert kinds(out) == ["Cmd", "Event"] and out[0][1].t == 4  # type: ignore[attr-defined]
     assert a.drops.as_dict() == {"partial": 1}
+    event = out[1][1]
+    assert out[1][0] == KEYS.event("agent/0") and event.kind == "partial_decision"  # type: ignore[attr-defined]
+    assert event.detail["exact"] is False and event.detail["may_differ_from"] == 4  # type: ignore[attr-defined]
+    assert event.detail["missing"] == 1  # type: ignore[attr-defined]
     assert a.on_state(KEYS.state(1), state(1, 4).encode(), now=11.6) == []  # decided already
 
 
-def test_a_departure_completes_an_agents_barrier() -> None:
+def test_a_lockstep_agents_wait_stops_while_the_worlds_token_is_gone() -> None:
+    """The world (or the router carrying it) is down: nothing can come, and
+    no decision is made for want of it; the wait starts again when it is back."""
+    a = agent()
+    a.counters.due = math.inf
+    a.on_world(KEYS.world_alive, True, now=0.0)
+    a.on_obs(KEYS.obs(0), obs(0, 3, joined=True), now=10.0)
+    assert a.wake_at() == 10.5
+    a.on_world(KEYS.world_alive, False, now=10.1)
+    assert a.wake_at() == math.inf and a.on_time(100.0) == []
+    a.on_world(KEYS.world_alive, True, now=100.0)
+    assert a.wake_at() == 100.5
+    assert (
+        kinds(a.on_state(KEYS.state(1), state(1, 3).encode(), now=100.1)) == ["Cmd"] and a.drops.total() == 0
+    )
+
+
+def test_in_lockstep_only_the_worlds_smaller_roster_completes_an_agents_barrier() -> None:
+    """A token's departure may be the router's (everyone's goes with it): the
+    agent waits on, and the world takes the agent out with the same Obs and
+    a smaller roster."""
     a = agent()
     a.on_obs(KEYS.obs(0), obs(0, 0, joined=True), now=0.0)
-    out = a.on_alive(KEYS.agent_alive(1), False, now=0.1)
-    assert kinds(out) == ["Cmd"] and a.drops.total() == 0
+    assert a.on_alive(KEYS.agent_alive(1), False, now=0.1) == []
+    out = a.on_obs(KEYS.obs(0), obs(0, 0, roster=(0,)), now=0.2)
+    assert kinds(out) == ["State", "Cmd"] and a.drops.total() == 0
 
 
 def test_an_agent_sends_its_state_again_to_a_process_whose_token_comes() -> None:
@@ -352,7 +377,7 @@ def test_an_agent_counts_refusals_and_reports_them_on_its_period() -> None:
 
 
 def roster(t: int, lockstep: bool = True, wait: float = 0.5) -> bytes:
-    return wire.Roster(t, (0, 1), lockstep, wait).encode()
+    return testing.roster(t, lockstep=lockstep, wait=wait).encode()
 
 
 def test_the_hub_publishes_a_bundle_on_the_last_state_or_at_its_deadline() -> None:
@@ -372,10 +397,41 @@ def test_the_hub_publishes_a_bundle_on_the_last_state_or_at_its_deadline() -> No
     hub.on_roster(KEYS.roster, roster(7, lockstep=False, wait=0.04), now=3.0)
     # (agent 0's state of tick 5 is recent enough)
     assert hub.on_time(3.04)[0][1].ids == (0, 1) and hub.drops.as_dict() == {"partial": 1}  # type: ignore[attr-defined]
-    # A departure completes the tick.
+    # In lockstep a departure does not complete the tick (it may be the
+    # router's); the world's Roster again without the agent does.
     hub.on_roster(KEYS.roster, roster(8), now=4.0)
     hub.on_state(KEYS.state(0), state(0, 8).encode(), now=4.0)
-    assert [m.ids for _, m in hub.on_alive(KEYS.agent_alive(1), False, now=4.1)] == [(0,)]  # type: ignore[attr-defined]
+    assert hub.on_alive(KEYS.agent_alive(1), False, now=4.1) == []
+    again = wire.Roster(8, (0,), True, 0.5).encode()
+    assert [m.ids for _, m in hub.on_roster(KEYS.roster, again, now=4.2)] == [(0,)]  # type: ignore[attr-defined]
+    # The same Roster once more (the world resends the tick): the bundle again.
+    assert [m.ids for _, m in hub.on_roster(KEYS.roster, again, now=4.3)] == [(0,)]  # type: ignore[attr-defined]
+    # Real time: a departure completes the tick.
+    hub.on_alive(KEYS.agent_alive(1), True, now=4.9)
+    hub.on_roster(KEYS.roster, roster(9, lockstep=False, wait=0.04), now=5.0)
+    hub.on_state(KEYS.state(0), state(0, 9).encode(), now=5.0)
+    assert [m.ids for _, m in hub.on_alive(KEYS.agent_alive(1), False, now=5.01)] == [(0,)]  # type: ignore[attr-defined]
+
+
+def test_the_hub_and_an_agent_report_their_counters_with_the_runs_last_tick() -> None:
+    """The monitor's end record takes the newest report: with the run's last
+    tick it comes at once, not up to a period later (after the end)."""
+    p = replace(P2, steps=10)
+    hub, a = HubLogic(p, KEYS, now=0.0), agent(params=p)
+    for logic in (hub, a):
+        logic.drops.add(wire.WireError("sighting", "a sighting beyond rho"))
+    hub.on_roster(KEYS.roster, roster(8), now=0.1)
+    hub.on_state(KEYS.state(0), state(0, 8).encode(), now=0.1)
+    assert kinds(hub.on_state(KEYS.state(1), state(1, 8).encode(), now=0.1)) == ["Bundle"]
+    hub.on_roster(KEYS.roster, roster(9), now=0.2)
+    hub.on_state(KEYS.state(0), state(0, 9).encode(), now=0.2)
+    out = hub.on_state(KEYS.state(1), state(1, 9).encode(), now=0.2)
+    assert kinds(out)[:2] == ["Bundle", "Stats"] and out[1][1] == wire.Stats("hub", 9, {"sighting": 1})
+    a.on_obs(KEYS.obs(0), obs(0, 8, joined=True), now=0.1)
+    assert kinds(a.on_state(KEYS.state(1), state(1, 8).encode(), now=0.1)) == ["Cmd"]
+    a.on_obs(KEYS.obs(0), obs(0, 9), now=0.2)
+    out = a.on_state(KEYS.state(1), state(1, 9).encode(), now=0.2)
+    assert kinds(out)[:2] == ["Cmd", "Stats"] and out[1][1] == wire.Stats("agent/0", 9, {"sighting": 1})
 
 
 def test_the_hub_follows_the_worlds_rosters_even_after_a_forged_or_restarted_one() -> None:
@@ -402,7 +458,7 @@ def world(n: int = 2, **kw: Any) -> WorldLogic:
 
 
 def cmd(i: int, t: int, v: tuple[float, float] = (0.0, 0.0)) -> bytes:
-    return wire.Cmd(t, i, v, False).encode()
+    return testing.cmd(i, t, v).encode()
 
 
 def started(w: WorldLogic, now: float = 0.0) -> list[Out]:
@@ -431,7 +487,7 @@ def test_the_world_starts_when_every_agent_and_the_monitor_are_alive_or_at_its_t
 
 
 def test_lockstep_the_barrier_opens_the_next_tick_at_once_with_the_last_ticks_facts_after() -> None:
-    w = world()
+    w = world(deadline=1.0)
     started(w)
     assert w.on_cmd(KEYS.cmd(0), cmd(0, 0), 0.1) == [] and w.wake_at() == 1.0  # the deadline
     w.on_cmd(KEYS.cmd(1), cmd(1, 0), 0.2)
@@ -444,7 +500,7 @@ def test_lockstep_the_barrier_opens_the_next_tick_at_once_with_the_last_ticks_fa
 
 
 def test_lockstep_a_missing_command_closes_its_tick_at_the_deadline_and_comes_late() -> None:
-    w = world()
+    w = world(deadline=1.0)
     started(w)
     w.on_cmd(KEYS.cmd(0), cmd(0, 0, (0.05, 0.0)), 0.1)
     assert w.on_time(0.99) == []
@@ -487,8 +543,11 @@ def test_lockstep_pace_caps_the_tick_rate() -> None:
 
 def test_after_its_final_tick_the_world_waits_for_the_monitor_to_leave_or_at_most_END_WAIT() -> None:
     for leaves in (True, False):
-        w = world(steps=1)
-        started(w)
+        w = world(steps=1, wait_monitor=False)
+        w.on_monitor(KEYS.monitor_alive, True, 0.0)
+        for i in (0, 1):
+            w.on_alive(KEYS.agent_alive(i), True, 0.0)
+        w.on_time(0.0)
         for i in (0, 1):
             w.on_cmd(KEYS.cmd(i), cmd(i, 0), 0.5)
         out = w.on_time(0.5)
@@ -501,6 +560,30 @@ def test_after_its_final_tick_the_world_waits_for_the_monitor_to_leave_or_at_mos
         else:
             w.on_time(0.5 + END_WAIT)
         assert w.done and w.summary()["ticks"] == 1 and w.summary()["seconds"] == 0.5
+
+
+def test_a_world_that_waited_for_a_monitor_ends_once_one_says_it_logged_the_end() -> None:
+    """A monitor's token gone at the end may be one frozen or cut off: the
+    world waits for one to say `log_end` (a monitor back gets the final Tick
+    again), at most MONITOR_RETURN_WAIT."""
+    for said in (True, False):
+        w = world(steps=1)
+        started(w)
+        for i in (0, 1):
+            w.on_cmd(KEYS.cmd(i), cmd(i, 0), 0.5)
+        (final,) = w.on_time(0.5)
+        assert w.wake_at() == 0.5 + MONITOR_RETURN_WAIT
+        w.on_monitor(KEYS.monitor_alive, False, 0.6)
+        assert w.on_time(0.6) == [] and not w.done, "a token gone is no logged end"
+        assert w.on_monitor(KEYS.monitor_alive, True, 1.0) == [final], "one back gets the final Tick again"
+        if said:
+            end = wire.Event(0, 1.0, "monitor", "log_end", "monitor", {"ticks": 1, "logged": 1}).encode()
+            w.on_monitor_event(KEYS.event("monitor"), end, 1.5)
+            assert w.wake_at() == -math.inf
+            w.on_time(1.5)
+        else:
+            w.on_time(0.5 + MONITOR_RETURN_WAIT)
+        assert w.done
 
 
 def test_real_time_a_late_command_applies_at_the_next_tick_and_an_older_one_never() -> None:
@@ -550,9 +633,7 @@ def test_the_world_refuses_tokens_and_commands_it_cannot_trust() -> None:
 
 
 def tick_raw(t: int, final: bool = False, late: tuple[int, ...] = ()) -> bytes:
-    return wire.Tick(t=t, ids=(0, 1), x=(1.0, 1.0, 2.0, 2.0), s=(True, False), y=(3.0, 3.0, 4.0, 4.0),
-                     covered=(True, False), engaged=1, covered_sum=t + 1, engaged_sum=t + 1, steps=t + 1,
-                     late=late, duration=0.01, lockstep=True, final=final, dropped={}).encode()  # fmt: skip
+    return testing.tick(t, late=late, final=final).encode()  # agents 0 and 1, two targets
 
 
 def test_the_monitor_logs_each_tick_then_the_end_and_is_done() -> None:
@@ -567,7 +648,8 @@ def test_the_monitor_logs_each_tick_then_the_end_and_is_done() -> None:
     m.on_stats(KEYS.hub_stats, wire.Stats("agent/1", 0, {}).encode(), 0.2)  # not the hub's: refused
     m.on_tick(KEYS.tick, b"{}", 0.3)
     out = m.on_tick(KEYS.tick, tick_raw(1, final=True), 0.4)
-    assert [k for k, _ in out] == [RECORD, RECORD, STATUS] and m.done
+    assert [k for k, _ in out] == [RECORD, RECORD, KEYS.event("monitor"), STATUS] and m.done
+    assert out[2][1].kind == "log_end" and out[2][1].detail == {"ticks": 2, "logged": 2}  # type: ignore[attr-defined]
     end = out[1][1].fields  # type: ignore[attr-defined]
     assert end["event"] == "end" and end["late_ticks"] == 1 and end["late_pct"] == 50.0
     assert end["dropped"] == {"agents": {"decode": 2}, "hub": {"id": 1}, "monitor": {"id": 1, "decode": 1}}
@@ -656,7 +738,10 @@ def test_a_hold_that_lasts_HOLD_WAIT_ends_with_an_error_and_the_tick_opens_with_
     out = w.on_time(0.1 + HOLD_WAIT)
     assert kinds(out)[:2] == ["Note", "Event"] and "error: tick 1" in out[0][1].text  # type: ignore[attr-defined]
     event = out[1][1]
-    assert event.kind == "hold_timeout" and event.detail == {"leaving": "1", "coming": ""}  # type: ignore[attr-defined]
+    assert event.kind == "hold_timeout" and event.detail == {  # type: ignore[attr-defined]
+        "leaving": "1", "coming": "", "faults": "", "exact": False, "may_differ_from": 1,
+        "why": "tick 1 opened after 30 s without the plan's membership: agent(s) 1 to leave",
+    }  # fmt: skip
     assert w.open and w.step.roster == (0, 2, 3), "the agent that did not leave is still out of the roster"
 
 
@@ -701,3 +786,79 @@ def test_a_resumed_planned_world_waits_only_for_those_the_plan_brings_back_at_it
     again.on_alive(KEYS.agent_alive(1), True, 1.1)
     again.on_time(1.1)
     assert again.open and again.step.roster == (0, 1)
+
+
+def test_a_freeze_timeout_seen_late_means_the_process_was_stopped_and_its_wait_starts_again() -> None:
+    """SIGSTOPped past its timeout, a process first reads what came meanwhile."""
+    a = agent()
+    a.counters.due = math.inf
+    a.on_obs(KEYS.obs(0), obs(0, 3, joined=True), now=10.0)  # the wait ends at 10.5
+    assert a.on_time(12.0) == [] and a.wake_at() == 12.5 and a.drops.total() == 0
+    assert kinds(a.on_state(KEYS.state(1), state(1, 3).encode(), now=12.1)) == ["Cmd"]
+    hub = HubLogic(P2, KEYS, now=0.0)
+    hub.counters.due = math.inf
+    hub.on_roster(KEYS.roster, roster(5), now=1.0)  # the wait ends at 1.5
+    assert hub.on_time(3.0) == [] and hub.wake_at() == 3.5
+    out = hub.on_time(3.5)  # on time this once: the bundle, partial, and its Event
+    assert [k for k, _ in out] == [KEYS.hub_states, KEYS.event("hub")]
+    assert hub.drops.as_dict() == {"partial": 1}
+    w = world(deadline=1.0)
+    started(w)
+    out = w.on_time(2.0)  # the tick's Obs again (RESEND_AFTER), and no close: the wait starts again
+    assert kinds(out) == ["Roster", "Obs", "Obs"] and w.tick_deadline == 3.0 and w.open
+
+
+def test_an_agent_that_leaves_mid_tick_is_taken_out_of_its_roster_once_the_burst_is_over() -> None:
+    from zswarm.net.world_logic import SETTLE
+
+    w = world(n=3)
+    w.on_router(KEYS.router_alive, True, 0.0)
+    started(w)
+    w.on_cmd(KEYS.cmd(2), cmd(2, 0), 0.05)
+    w.on_alive(KEYS.agent_alive(1), False, 0.1)
+    assert w.wake_at() == 0.1 + SETTLE and w.on_time(0.11) == []
+    out = w.on_time(0.1 + SETTLE)
+    assert kinds(out) == ["Roster", "Obs", "Event"], "agent 0 waits: its Obs again, agent 2 decided"
+    assert out[0][1].ids == (0, 2) and out[1][0] == KEYS.obs(0) and out[1][1].roster == (0, 2)  # type: ignore[attr-defined]
+    event = out[2][1]
+    assert event.kind == "left_mid_tick" and event.detail["may_differ_from"] == 0  # type: ignore[attr-defined]
+    # The router's loss in the same burst: the departure was its doing, nobody is taken out.
+    w2 = world(n=3)
+    w2.on_router(KEYS.router_alive, True, 0.0)
+    started(w2)
+    w2.on_alive(KEYS.agent_alive(1), False, 0.1)
+    w2.on_router(KEYS.router_alive, False, 0.12)
+    assert w2.on_time(1.0) == [] and w2.wake_at() == math.inf and 1 in w2.waiting
+
+
+def test_a_hub_coming_mid_tick_gets_its_roster_and_one_leaving_makes_the_tick_go_out_again() -> None:
+    w = world(n=2)
+    started(w)
+    (roster_again,) = w.on_hub(KEYS.hub_alive, True, 0.1)
+    assert roster_again == (KEYS.roster, w.roster_msg)
+    assert w.on_hub(KEYS.hub_alive, False, 0.2) == [] and w.wake_at() == pytest.approx(0.3)
+    out = w.on_time(w.wake_at())
+    assert kinds(out) == ["Roster", "Obs", "Obs"] and w.wake_at() == pytest.approx(0.5), "then doubling"
+
+
+def test_a_tick_with_a_planned_fault_on_a_service_holds_until_up_says_it_was_applied() -> None:
+    w = planned([], holds=[(1, "fault[1]", "hub"), (2, "fault[2]", "router")])
+    w.on_router(KEYS.router_alive, True, 0.0)
+    started(w)
+    out = close_tick(w, 0.1)
+    assert kinds(out) == ["Note", "Tick"] and "fault(s) fault[1] to be applied" in out[0][1].text  # type: ignore[attr-defined]
+    assert w.holding and w.wake_at() == 0.1 + HOLD_WAIT
+    other = wire.Event(0, 1.0, "up", "fault_kill", "agent/1", {"origin": "fault[9]"}).encode()
+    assert w.on_up_event(KEYS.event("up"), other, 0.2) == [] and w.wake_at() > 0.2
+    said = wire.Event(0, 1.0, "up", "fault_kill", "hub", {"origin": "fault[1]"}).encode()
+    w.on_up_event(KEYS.event("up"), said, 0.3)
+    assert w.wake_at() == -math.inf and kinds(w.on_time(0.3))[:1] == ["Roster"] and w.step.t == 1
+    close_tick(w, 0.4)  # tick 2 holds for the router's fault: a readmit stands for it
+    assert w.holding
+    w.on_router(KEYS.router_alive, False, 0.5)
+    w.on_router(KEYS.router_alive, True, 0.6)
+    out = w.on_time(0.6)
+    assert [m.kind for _, m in out if isinstance(m, wire.Event)] == ["readmit"]  # type: ignore[attr-defined]
+    assert kinds(w.on_time(0.6))[:1] == ["Roster"] and w.step.t == 2
+    resumed = planned([], holds=[(1, "fault[1]", "world")], resume=w.checkpoint())
+    assert resumed.fault_holds == {}, "a world resumed at tick 2 takes the faults before as applied"

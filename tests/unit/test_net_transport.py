@@ -11,7 +11,8 @@ from collections.abc import Sequence
 import pytest
 
 from zswarm.net.reactor import Reactor
-from zswarm.net.transport import LOG, MemoryBus, Note, Out, QoS, key_matcher
+from zswarm.net.transport import LOG, Note, Out, QoS, key_matcher
+from zswarm.testing import MemoryBus
 
 
 @pytest.mark.parametrize(

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import math
 from pathlib import Path
 
@@ -54,6 +55,7 @@ def test_defaults_are_the_spec_defaults() -> None:
         ({"steps": 0}, "steps=0"),
         ({"steps": 10**13}, "steps="),
         ({"turn_limit": 0.0}, "turn_limit=0.0"),
+        ({"update": "sequential", "strategy": "cmommt"}, "update='sequential'"),
     ],
 )
 def test_invalid_values_are_refused_with_the_name_and_value(changes: dict[str, object], named: str) -> None:
@@ -101,6 +103,9 @@ def test_flags_override_the_config_file(tmp_path: Path) -> None:
 def test_round_trip_through_dict() -> None:
     p = Params(k=3, rho=0.5, share="relay", seed=99)
     assert Params.from_dict(p.to_dict()) == p
+    # to_dict copies the fields without dataclasses.asdict's deep copy: every value is a scalar.
+    assert p.to_dict() == dataclasses.asdict(p) and list(p.to_dict()) == list(dataclasses.asdict(p))
+    assert all(v is None or type(v) in (str, int, float) for v in p.to_dict().values())
 
 
 def test_readme_parameter_table_is_the_generated_one() -> None:

@@ -139,6 +139,9 @@ def test_a_fault_of_unknown_tick_is_placed_by_its_wall_time_and_bad_run_dirs_are
     assert report.run(args(write(tmp_path / "run2", recs[:1]))) == 1
     assert "holds no tick" in capsys.readouterr().err
     assert report.run(args(tmp_path / "run", "--window", "0")) == 2
+    for bad in ("nan", "-0.1", "1.5"):
+        assert report.run(args(tmp_path / "run", "--tolerance", bad)) == 2
+        assert f"--tolerance {float(bad)} is not a fraction of Xi in [0, 1]" in capsys.readouterr().err
 
 
 # ------------------------------------------------- detection per target kind
@@ -284,7 +287,7 @@ def test_a_report_that_fails_at_the_end_of_up_says_why_and_raises_nothing(
 
 
 def test_ups_report_flags() -> None:
-    from zswarm.net import up
+    from zswarm.launch import up
 
     parser = argparse.ArgumentParser()
     up.configure(parser)
@@ -295,13 +298,104 @@ def test_ups_report_flags() -> None:
         parser.parse_args(["--report", "--no-report"])
 
 
-def test_the_report_says_from_which_tick_a_resumed_world_may_differ(tmp_path: Path) -> None:
+def test_the_report_says_from_which_tick_the_run_may_differ_and_why(tmp_path: Path) -> None:
     recs = kill_run()
     why = "down 1.45 s, longer than the 0.40 s the agents wait for states"
     recs.insert(50, event("world_resume", 47, wall(48), "world", "world", from_tick=47, exact=False,
                           may_differ_from=47, why=why))  # fmt: skip
     recs.insert(20, event("world_resume", 18, wall(19), "world", "world", from_tick=18, exact=True))
+    readmit_why = "agent(s) 3 did not come back within 5 s of the router: tick 60 goes on without them"
+    recs.insert(70, event("readmit", 60, wall(61), "world", "agents", alive=4, exact=False,
+                          may_differ_from=60, why=readmit_why))  # fmt: skip
+    recs.insert(21, event("readmit", 19, wall(20), "world", "agents", alive=5, exact=True))
     result, text = report.build(write(tmp_path / "run", recs), window=10, tolerance=0.1, figure=None)
-    assert result["may_differ"] == [{"from": 47, "why": why}]
-    assert f"the run may differ from the simulator from tick 47: {why}" in text
-    assert text.count("may differ") == 1, "an exact resume says nothing"
+    assert result["may_differ"] == [
+        {"from": 47, "why": why, "kind": "world_resume", "source": "world"},
+        {"from": 60, "why": readmit_why, "kind": "readmit", "source": "world"},
+    ]
+    assert f"world_resume (world): the run may differ from the simulator from tick 47: {why}" in text
+    assert f"readmit (world): the run may differ from the simulator from tick 60: {readmit_why}" in text
+    assert text.count("may differ") == 2, "an exact resume or readmit says nothing"
+
+
+# ------------------------------------------------- each fault its own events
+def timeline(
+    events: list[tuple[float, dict[str, Any]]], alive: dict[int, int] | None = None
+) -> report.Timeline:
+    """300 ticks 0.1 s apart, 10 agents alive (but `alive`), with event
+    records after a tick (by its t as a float, as in `service_run`)."""
+    recs: list[dict[str, Any]] = [{"event": "start", "swarm": "s", "params": {}, "time": WALL0}]
+    for t in range(300):
+        recs.append(tick(t, (alive or {}).get(t, 10), [1, 1]))
+        recs.extend(rec for after, rec in events if t <= after < t + 1)
+    return report.load(write_recs(recs))
+
+
+def test_a_restart_logged_after_its_exit_and_start_takes_them_as_its_own() -> None:
+    # up restarts the world, then logs the fault: exit and restart come first in the log.
+    w = wall(100)
+    run = timeline([
+        (100.1, event("process_exit", 100, w + 0.02, "up", "world", code=0, held=True)),
+        (100.2, event("process_restart", 100, w + 0.6, "up", "world", attempt=1, by="fault[0]")),
+        (100.3, event("fault_restart", 100, w + 0.61, "up", "world", origin="fault[0]")),
+        (100.4, event("world_resume", 99, w + 1.5, "world", "world", from_tick=99)),
+        (250.5, event("process_exit", 250, wall(250), "up", "world", signal="SIGKILL")),  # unrelated, later
+    ])  # fmt: skip
+    (f,) = report.measure(run, window=10)
+    assert not f.missed and f.tick == 100
+    assert (f.detect_tick, f.detect_ticks, f.detect_s) == (100, 0, 0.0), "its own exit, not the later one"
+    # recovered at the first tick received from its resume on (wall(115) = w + 1.5), timed from its exit
+    assert f.recover_tick == 115 and f.recover_s == pytest.approx(1.5 - 0.02)
+
+
+def test_an_agents_restart_is_detected_by_its_own_leave_logged_before_the_fault() -> None:
+    w = wall(100)
+    run = timeline([
+        (100.1, event("process_exit", 100, w + 0.02, "up", "agent/3", code=0, held=True)),
+        (100.2, event("agent_leave", 101, w + 0.03, "world", "agent/3")),
+        (100.3, event("process_restart", 101, w + 0.6, "up", "agent/3", attempt=1, by="live")),
+        (100.4, event("fault_restart", 101, w + 0.61, "up", "agent/3", origin="live")),
+        (200.5, event("fault_kill", 200, wall(200), "up", "agent/3", origin="live")),
+        (200.6, event("agent_leave", 201, wall(201), "world", "agent/3")),  # the later kill's
+    ], alive={t: 9 for t in [*range(101, 108), *range(201, 300)]})  # fmt: skip
+    restart, kill = report.measure(run, window=10)
+    assert (restart.detect_tick, restart.detect_s) == (101, pytest.approx(0.01)), restart
+    assert restart.recover_tick is not None and restart.recover_tick < 200
+    assert kill.detect_tick == 201
+
+
+def test_a_missed_fault_has_no_detection_and_a_later_fault_on_it_keeps_its_own() -> None:
+    run = timeline([
+        (99.5, event("fault_kill", 100, wall(100), "up", "agent/3", origin="fault[0]", missed="agent/3")),
+        (149.5, event("fault_freeze", 150, wall(150), "up", "agent/3", origin="fault[1]", duration_s=3.0)),
+        (160.5, event("agent_leave", 161, wall(161), "world", "agent/3")),
+    ], alive={t: 9 for t in range(161, 200)})  # fmt: skip
+    kill, freeze = report.measure(run, window=10)
+    assert kill.missed and kill.detect_tick is None and kill.recover_tick is None
+    assert freeze.detect_tick == 161 and not freeze.missed
+    assert "missed" in report.table([kill, freeze]).splitlines()[1]
+
+
+def test_a_fault_is_not_detected_by_what_the_next_fault_on_the_same_agent_causes() -> None:
+    run = timeline([
+        (99.5, event("fault_freeze", 100, wall(100), "up", "agent/3", origin="fault[0]", duration_s=0.5)),
+        (104.5, event("fault_thaw", 105, wall(105), "up", "agent/3", origin="fault[0]")),
+        (149.5, event("fault_kill", 150, wall(150), "up", "agent/3", origin="fault[1]")),
+        (150.5, event("agent_leave", 151, wall(151), "world", "agent/3")),
+    ], alive={t: 9 for t in range(151, 300)})  # fmt: skip
+    freeze, kill = report.measure(run, window=10)
+    assert freeze.detect_tick is None, "the freeze ended before its lease: nobody noticed it"
+    assert kill.detect_tick == 151
+
+
+def test_a_frozen_hub_is_detected_when_the_monitor_sees_its_token_go() -> None:
+    w = wall(100)
+    run = timeline([
+        (99.5, event("fault_freeze", 100, w, "up", "hub", origin="fault[0]", duration_s=3.0)),
+        (109.5, event("service_leave", 110, w + 1.0, "monitor", "hub")),
+        (129.5, event("fault_thaw", 130, w + 3.0, "up", "hub", origin="fault[0]")),
+        (130.5, event("service_join", 131, w + 3.1, "monitor", "hub", down_s=2.1)),
+    ])  # fmt: skip
+    (f,) = report.measure(run, window=10)
+    assert (f.detect_tick, f.detect_s) == (110, pytest.approx(1.0))
+    assert f.recover_tick == 130  # the first tick from the thaw with no agent late

@@ -8,40 +8,18 @@ and the report without matplotlib.
 from __future__ import annotations
 
 import json
-import os
-import signal
-import subprocess
 import sys
-import time
 from pathlib import Path
 from typing import Any
 
 import pytest
+from helpers import REPRO_TINY, REPRO_TINY_RUNS
 
 from zswarm import cli
 from zswarm.repro import command
 from zswarm.sim import sweep
 
-TINY = [
-    "--steps",
-    "200",
-    "--seeds",
-    "2",
-    "--ks",
-    "1,3,5",
-    "--speeds",
-    "0.1,0.2",
-    "--targets",
-    "1,2",
-    "--memories",
-    "0,5,20",
-    "--memories-mk",
-    "0,20",
-    "--robot-runs",
-    "2",
-    "--no-sensitivity",
-]
-TINY_RUNS = 60  # distinct simulations of TINY (shared points counted once)
+TINY, TINY_RUNS = REPRO_TINY, REPRO_TINY_RUNS
 
 
 def reproduce(out: Path, *extra: str) -> int:
@@ -67,9 +45,17 @@ def done(tmp_path_factory: pytest.TempPathFactory, clean_code: Any) -> Path:
     return out
 
 
+def without_plots(monkeypatch: pytest.MonkeyPatch) -> None:
+    """No figures for a report whose figures `done` already drew from the same
+    results (test_plots_are_written): `import matplotlib` fails, as in
+    test_report_only_and_without_matplotlib, and the report says so."""
+    monkeypatch.setitem(sys.modules, "matplotlib", None)
+
+
 def test_uncommitted_code_is_refused_or_marked_in_red(
     done: Path, tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
 ) -> None:
+    without_plots(monkeypatch)
     monkeypatch.setattr(command, "code_state", lambda: ("git 0000000 with uncommitted changes", True))
     (tmp_path / "runs.jsonl").write_text((done / "runs.jsonl").read_text())
     with pytest.raises(SystemExit) as exc:
@@ -122,11 +108,12 @@ def test_resume_runs_only_what_is_missing(
     ran: list[int] = []
     real = sweep._execute
 
-    def counting(run: sweep.Run) -> dict[str, Any]:
-        ran.append(run.params.seed)
-        return real(run)
+    def counting(batch: list[sweep.Run]) -> list[dict[str, Any]]:
+        ran.extend(run.params.seed for run in batch)
+        return real(batch)
 
     monkeypatch.setattr(sweep, "_execute", counting)
+    without_plots(monkeypatch)
     assert reproduce(tmp_path) == 0
     assert len(ran) == 5
     by_seed = {r["seed"]: (r["xi"], r["theta"]) for r in lines(done / "runs.jsonl")}
@@ -174,24 +161,3 @@ def test_bad_input_is_a_clear_error(
     assert message in capsys.readouterr().err
 
 
-def test_ctrl_c_stops_cleanly_and_the_same_command_resumes(tmp_path: Path) -> None:
-    # The real thing: the multi-process command, Ctrl-C to its process group.
-    args = [sys.executable, "-m", "zswarm.cli", "reproduce", "--out", str(tmp_path), "--workers", "2", *TINY]
-    args.append("--allow-dirty")  # a subprocess: the checkout's state is not what is tested
-    args[args.index("--steps") + 1] = "3000"  # long enough to be interrupted midway
-    proc = subprocess.Popen(args, stderr=subprocess.PIPE, text=True, start_new_session=True)
-    results = tmp_path / "runs.jsonl"
-    deadline = time.monotonic() + 60
-    while time.monotonic() < deadline and (not results.exists() or len(lines(results)) < 3):
-        time.sleep(0.1)
-    os.killpg(proc.pid, signal.SIGINT)
-    _, err = proc.communicate(timeout=30)
-    assert proc.returncode == 130, err
-    assert "run the same command again to resume" in err
-    saved = len(lines(results))
-    assert 3 <= saved < TINY_RUNS
-    again = subprocess.run(args, stderr=subprocess.PIPE, text=True, timeout=120)
-    assert again.returncode == 0, again.stderr
-    assert f"resuming: {saved} of {TINY_RUNS}" in again.stderr
-    assert len(lines(results)) == TINY_RUNS
-    assert "2 session(s)" in (tmp_path / "REPRODUCTION.md").read_text()

@@ -5,7 +5,7 @@ from __future__ import annotations
 import math
 from collections.abc import Callable
 from dataclasses import replace
-from typing import Any
+from typing import Any, cast
 
 import numpy as np
 import pytest
@@ -13,6 +13,7 @@ import pytest
 from zswarm.repro import claims
 from zswarm.repro.data import Table, optimum_k
 from zswarm.repro.plan import FULL, QUICK, Grid, base_params, plan
+from zswarm.repro.stats import NUDGE, Estimate, Layout, t_interval, t_quantile
 
 GRID = Grid(
     name="synthetic",
@@ -113,16 +114,29 @@ def test_each_claim_can_pass_fail_and_be_inconclusive(n: int) -> None:
     assert noisy.status == "INCONCLUSIVE", [(c.status, c.text) for c in noisy.checks]
 
 
-def test_a_check_reads_the_interval_against_the_threshold() -> None:
-    base = np.array([0.5, *np.linspace(0.3, 0.7, 99)])
-    assert claims.check("x", base, 0.2).status == "PASS"
-    assert claims.check("x", base, 0.8).status == "FAIL"
-    assert claims.check("x", base, 0.5).status == "INCONCLUSIVE"
-    assert claims.check("x", base, 0.8, above=False).status == "PASS"
-    assert claims.check("x", base, 0.2, above=False).status == "FAIL"
-    one_seed = np.array([0.5, *[math.nan] * 99])
-    assert claims.check("x", one_seed, 0.0).status == "INCONCLUSIVE"
-    assert "0.500 [0.310, 0.690], claim > 0.2" in claims.check("x", base, 0.2).text
+class OnePoint:
+    """Draws of one point with 10 seeds: row 0, 99 resamples, one nudge row."""
+
+    layout = Layout(99, np.array([9.0]))
+
+    def estimate(self, rows: np.ndarray) -> Estimate:
+        return t_interval(rows, self.layout, claims.CONFIDENCE)
+
+
+def test_a_check_reads_the_t_interval_against_the_threshold() -> None:
+    boot = np.linspace(0.3, 0.7, 99)
+    base = np.array([0.5, *boot, 0.5 + NUDGE * 0.1])
+    d = cast(claims.Draws, OnePoint())
+    half = t_quantile(0.975, 9) * float(np.std(boot, ddof=1))  # t with the point's n - 1 = 9 df
+    assert claims.check(d, "x", base, 0.5 - half - 0.01).status == "PASS"
+    assert claims.check(d, "x", base, 0.5 - half + 0.01).status == "INCONCLUSIVE"
+    assert claims.check(d, "x", base, 0.8).status == "FAIL"
+    assert claims.check(d, "x", base, 0.8, above=False).status == "PASS"
+    assert claims.check(d, "x", base, 0.2, above=False).status == "FAIL"
+    one_seed = np.array([0.5, *[math.nan] * 99, 0.5])
+    assert claims.check(d, "x", one_seed, 0.0).status == "INCONCLUSIVE"
+    text = claims.check(d, "x", base, 0.2, detail="seen").text
+    assert f"x (seen) = 0.500 [{0.5 - half:.3f}, {0.5 + half:.3f}], claim > 0.2" in text
 
 
 def test_verdict_of_a_claim_combines_its_checks() -> None:

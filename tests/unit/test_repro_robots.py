@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import math
 import pickle
-from contextlib import closing
 from dataclasses import replace
 
 import numpy as np
@@ -20,14 +19,13 @@ from zswarm.repro.robots import (
     Limits,
     RobotSetup,
     experiment,
-    experiments,
     report_jitter,
     report_positions,
     robot_seed,
     run_robots,
     target_start,
 )
-from zswarm.sim.executors import LocalPool
+from zswarm.repro.stats import paired_t_test
 
 SETUP = RobotSetup()
 PARAMS = SETUP.params(memory=True, seed=1)
@@ -223,34 +221,15 @@ def test_runs_are_reproducible_from_their_seed() -> None:
     assert a.robot_speed <= SETUP.robot_speed
 
 
-def test_experiment_uses_distinct_seeds_per_run_and_condition() -> None:
+def test_experiment_pairs_the_conditions_by_seed() -> None:
     exp = experiment(replace(SETUP, runs=2, duration_s=15.0), base_seed=4)
-    seeds = [r.seed for r in exp.with_memory + exp.without_memory]
-    assert len(set(seeds)) == 4
-    assert seeds[0] == robot_seed(4, True, 0)
-    assert exp.welch is not None
+    w, o = [r.seed for r in exp.with_memory], [r.seed for r in exp.without_memory]
+    assert w == o == [robot_seed(4, 0), robot_seed(4, 1)] and w[0] != w[1]
+    # Paired: the same target start in both conditions of a run.
+    assert [r.target_start_m for r in exp.with_memory] == [r.target_start_m for r in exp.without_memory]
+    assert exp.welch is not None and exp.paired is not None
+    assert exp.paired == paired_t_test(exp.percent(True), exp.percent(False))
     assert exp.with_memory[0].path_x is not None and exp.with_memory[1].path_x is None
-
-
-def test_experiments_over_processes_equal_the_experiments_run_here() -> None:
-    setups = [replace(SETUP, runs=2, duration_s=6.0), replace(SETUP, runs=1, duration_s=4.5, latency_s=0.0)]
-    here = experiments(setups, base_seed=3)
-    ends: list[None] = []
-    with closing(LocalPool(2)) as pool:
-        there = experiments(setups, base_seed=3, executor=pool, on_run=lambda: ends.append(None))
-    assert len(ends) == 2 * (2 + 1)
-    for a, b in zip(here, there, strict=True):
-        assert a.setup == b.setup and a.welch == b.welch
-        for ra, rb in zip(a.with_memory + a.without_memory, b.with_memory + b.without_memory, strict=True):
-            assert (ra.seed, ra.tracking, ra.engagement, ra.robot_speed) == (
-                rb.seed,
-                rb.tracking,
-                rb.engagement,
-                rb.robot_speed,
-            )
-            assert (ra.path_x is None) == (rb.path_x is None)
-            if ra.path_x is not None:
-                assert np.array_equal(ra.path_x, rb.path_x) and np.array_equal(ra.path_y, rb.path_y)
 
 
 def test_sensitivity_has_the_rows_it_claims() -> None:
@@ -268,14 +247,21 @@ def test_sensitivity_has_the_rows_it_claims() -> None:
     assert [st.target_start_m for label, st, _ in sens.rows if label.startswith("target")] == list(
         command.SENSITIVITY_START_M
     )
-    assert len(sens.rows) == 1 + 3 * 4
+    assert [st.arena_m for label, st, _ in sens.rows if label.startswith("arena")] == [
+        a for a in command.SENSITIVITY_ARENA_M if a != small.arena_m
+    ]
+    assert (
+        len(sens.rows) == 1 + 3 * 4 + len([a for a in command.SENSITIVITY_ARENA_M if a != small.arena_m]) + 2
+    )
     for label, st, ex in sens.rows:
         assert ex.setup == st and len(ex.with_memory) == len(ex.without_memory) == 2, label
         # Each row changes one thing from the chosen setup.
         changed = {k for k, v in st.to_dict().items() if v != small.to_dict()[k]}
         assert len(changed) <= 1, label
     _, big = command.robot_experiments(replace(small, duration_s=1.5), 0, True, True, 1, False)
-    assert big is not None and big.rows[-1][0] == "chosen setup, 100 runs" and big.rows[-1][1].runs == 100
+    assert big is not None
+    hundred = [(label, st) for label, st, _ in big.rows if st.runs == 100]
+    assert hundred[0][0] == "chosen setup, 100 runs" and len(hundred) == 1 + len(command.BIG_ARENA_M)
 
 
 def test_bad_setups_are_refused() -> None:
@@ -290,3 +276,26 @@ def test_bad_setups_are_refused() -> None:
     ]:
         with pytest.raises(ParamError, match=field):
             RobotSetup(**{field: value})  # type: ignore[arg-type]
+
+
+def test_the_strategys_lengths_follow_the_arena_and_the_target_waits_for_contact() -> None:
+    p = SETUP.params(True, 0)
+    # a_R,max = 12 of an arena of 25 is 0.48 L: 2.4 m in 5 m, in units of rho = 0.75 m.
+    assert p.a_r_max * SETUP.unit_m == pytest.approx(0.48 * SETUP.arena_m)
+    assert p.a_r_min * SETUP.unit_m == pytest.approx(2 / 25 * SETUP.arena_m)
+    assert p.evasive_start == "waypoints" and p.update == "sync"
+    assert replace(SETUP, length_scale="rho").params(True, 0).a_r_max == pytest.approx(12.0)
+    assert replace(SETUP, target_before_contact="coast").params(True, 0).evasive_start == "coast"
+    with pytest.raises(ParamError, match="may not set arena"):
+        RobotSetup(options=(("arena", 3.0),))
+    assert RobotSetup(options=(("evasion", "literal"),)).params(True, 0).evasion == "literal"
+
+
+def test_a_run_records_its_first_contact_and_whether_the_swarm_follows() -> None:
+    run = run_robots(replace(SETUP, duration_s=30.0, target_start_m=1.0), memory=True, seed=5)
+    if run.first_contact >= 0:
+        assert 0.0 <= run.covered_after <= 1.0
+        assert run.follows == (run.covered_after >= 0.5)
+        assert run.tracking <= run.covered_after + 1e-12  # covered only after the first contact
+    else:
+        assert math.isnan(run.covered_after) and not run.follows

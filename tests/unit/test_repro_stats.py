@@ -8,12 +8,16 @@ import numpy as np
 import pytest
 
 from zswarm.repro.stats import (
+    Layout,
     betainc,
     bootstrap_means,
-    interval,
+    paired_t_test,
+    percentile_interval,
+    point_draws,
     spearman,
     summarise,
     t_cdf,
+    t_interval,
     t_quantile,
     t_sf_two_sided,
     welch_t_test,
@@ -130,10 +134,43 @@ def test_bootstrap_over_seeds_has_the_variance_of_the_mean() -> None:
     again = bootstrap_means(values, 20000, seed=3, label="point")
     assert np.array_equal(draws, again)
     assert not np.array_equal(draws, bootstrap_means(values, 20000, seed=3, label="another point"))
-    est = interval(draws)
+    est = percentile_interval(draws)
     assert est.lo < s.mean < est.hi
     assert est.hi - est.lo == pytest.approx(2 * 1.96 * s.se, rel=0.05)
-    one = interval(bootstrap_means([0.5], 100, seed=0, label="p"))
+    one = percentile_interval(bootstrap_means([0.5], 100, seed=0, label="p"))
     assert one.value == 0.5 and not one.known
     joint = bootstrap_means(np.array([[1.0, 10.0], [2.0, 20.0], [3.0, 30.0]]), 50, seed=0, label="p")
     assert np.allclose(joint[:, 1], 10 * joint[:, 0])  # columns resampled with the same seeds
+
+
+def test_t_interval_of_one_mean_is_students() -> None:
+    values = [0.2, 0.5, 0.4, 0.9, 0.3]
+    s = summarise(values)
+    layout = Layout(20000, np.array([4.0]))
+    draws = point_draws(values, layout, 0, seed=1, label="p")
+    assert draws.shape == (20000 + 2,)
+    est = t_interval(draws, layout)
+    assert est.df == pytest.approx(4.0, rel=1e-6)  # Welch-Satterthwaite of one point: its n - 1
+    assert est.hi - est.lo == pytest.approx(2 * t_quantile(0.975, 4) * s.se, rel=0.03)
+    assert est.covers(s.mean) and not est.covers(s.mean + 3 * s.se * t_quantile(0.975, 4))
+
+
+def test_t_interval_df_of_a_difference_follows_welch() -> None:
+    a, b = [1.0, 2.0, 4.0], [0.5, 0.7, 0.4, 0.6, 0.55, 0.65]
+    layout = Layout(4000, np.array([2.0, 5.0]))
+    da, db = point_draws(a, layout, 0, 0, "a"), point_draws(b, layout, 1, 0, "b")
+    est = t_interval(da - db, layout)
+    w = welch_t_test(a, b)
+    assert est.df == pytest.approx(w.df, rel=1e-3)
+    assert est.value == pytest.approx(summarise(a).mean - summarise(b).mean)
+
+
+def test_paired_t_test() -> None:
+    a, b = [10.0, 12.0, 9.0, 14.0], [8.0, 11.0, 8.5, 11.0]
+    r = paired_t_test(a, b)
+    d = summarise([x - y for x, y in zip(a, b, strict=True)])
+    assert r.df == 3 and r.t == pytest.approx(d.mean / d.se)
+    assert r.p == pytest.approx(t_sf_two_sided(r.t, 3))
+    assert paired_t_test([1.0, 2.0], [1.0, 2.0]).p == 1.0
+    with pytest.raises(ValueError, match="equal length"):
+        paired_t_test([1.0, 2.0], [1.0])

@@ -29,9 +29,14 @@ def test_claim10_driver_counts_the_two_peaks_and_quotes_the_larger_runs() -> Non
                           [_run(False, x) for x in (0.01, 0.02, 0.9, 0.85, 0.05, 0.3, 0.7, 0.01, 0.02, 0.88)],
                           WelchResult(0.5, 17.0, 0.5), 1.0)  # fmt: skip
     hundred = RobotExperiment(setup, [_run(True, 0.6)] * 100, [_run(False, 0.3)] * 100,
-                              WelchResult(5.0, 190.0, 3e-6), 1.0)  # fmt: skip
-    text = report._drivers(Table(), FULL, ten, report.Sensitivity([("100 runs", setup, hundred)]))[10]
+                              WelchResult(5.0, 190.0, 3e-6), 1.0, WelchResult(6.0, 99.0, 2e-8))  # fmt: skip
+    arena = RobotExperiment(setup, [_run(True, 0.9)] * 100, [_run(False, 0.9)] * 100, None, 1.0,
+                            WelchResult(0.0, 99.0, 1.0))  # fmt: skip
+    sens = report.Sensitivity(
+        [("chosen setup, 100 runs", setup, hundred), ("arena 3 m, 100 runs", setup, arena)]
+    )
+    text = report._drivers(Table(), FULL, ten, sens)[10]
     assert "5 of 10 runs tracked under 10 % and 4 over 60 %" in text
     assert "with 100 runs a condition" in text and "30.0 % without against 60.0 % with" in text
-    assert "p = 3e-06" in text
+    assert "paired p = 2e-08" in text  # the chosen setup's 100 runs, not the last row's
     assert 10 not in report._drivers(Table(), FULL, None, None)

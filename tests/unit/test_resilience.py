@@ -10,8 +10,8 @@ from typing import Any
 
 import pytest
 
-from zswarm.faults import resilience
 from zswarm.params import ParamError, Params
+from zswarm.repro import resilience
 from zswarm.sim.executors import LocalPool
 
 
@@ -73,7 +73,7 @@ def test_bad_lists_are_refused() -> None:
 # ------------------------------------------------- real-process points
 def test_a_conditions_plan_file_reads_back_as_its_plan(tmp_path: Path) -> None:
     from zswarm.faults import plan as plans
-    from zswarm.faults.resilience_processes import toml_of
+    from zswarm.repro.resilience_processes import toml_of
 
     for c in (resilience.Condition(curve, x, 40, 25) for curve, x in (("lost", 0.4), ("returned", 0.3),
                                                                      ("chaos", 5.0))):  # fmt: skip
@@ -83,7 +83,7 @@ def test_a_conditions_plan_file_reads_back_as_its_plan(tmp_path: Path) -> None:
 
 
 def test_a_monitor_log_gives_a_points_sums_and_when_the_kill_landed(tmp_path: Path) -> None:
-    from zswarm.faults.resilience_processes import read_log
+    from zswarm.repro.resilience_processes import read_log
 
     p = Params(n_agents=5, k=2, n_targets=2, steps=4)
     recs = [{"event": "start", "swarm": "s", "params": {}, "time": 1.0}]
@@ -128,8 +128,7 @@ def test_the_real_process_rows_verdict_table_and_plot(tmp_path: Path) -> None:
     """The verdict (equal sums and a clean log), the table format and the
     agreement arithmetic, with the `zswarm up` runs replaced by a stub (the
     integration test runs real processes)."""
-    from zswarm.faults import resilience_processes as procs
-
+    from zswarm.repro import resilience_processes as procs
     small = Params(n_agents=5, k=2, n_targets=2, steps=100, arena=8.0, seed=4)
     sums = {}  # the stub simulator: sums from the seed, so that the spread is known
 
@@ -204,8 +203,7 @@ def test_the_runtime_flag_and_bad_process_fractions() -> None:
 def test_a_real_process_point_not_equal_fails_the_command(
     tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
 ) -> None:
-    from zswarm.faults import resilience_processes as procs
-
+    from zswarm.repro import resilience_processes as procs
     row = {"curve": "lost", "x": 0.4, "n": 8, "arena": 8.0, "steps": 200, "seed": 1, "kill_at": 40,
            "applied_at": 39, "fewer_at": 40, "alive_end": 5, "missing": 0, "late_ticks": 0,
            "xi_processes": 0.1, "xi_sim": 0.1, "theta_processes": 0.2, "theta_sim": 0.2, "equal": False,

@@ -2,8 +2,10 @@
 
 from __future__ import annotations
 
-from zswarm.net import wire
-from zswarm.net.up import Events
+import pytest
+
+from zswarm import wire
+from zswarm.launch.session import Events
 
 
 class Wire:
@@ -71,3 +73,14 @@ def test_other_processes_ending_do_not_hold_events() -> None:
     events("process_exit", "world", {"signal": "SIGKILL"})
     events("fault_kill", "agent/3", {"origin": "live"})
     assert [e.subject for e in out.sent] == ["world", "agent/3"]
+
+
+def test_a_normal_exit_is_logged_but_not_said(capsys: pytest.CaptureFixture[str]) -> None:
+    events, out = events_without_a_session()
+    events._on_monitor(MONITOR, True)
+    events("process_exit", "monitor", {"code": 0, "pid": 5})
+    events("process_exit", "hub", {"code": 1, "pid": 6})
+    assert [(e.kind, e.subject) for e in out.sent] == [("process_exit", "monitor"), ("process_exit", "hub")]
+    said = capsys.readouterr()
+    assert "process_exit monitor" not in said.out + said.err
+    assert "process_exit hub (code=1 pid=6) at tick 7" in said.out + said.err

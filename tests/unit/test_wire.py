@@ -4,54 +4,29 @@ from __future__ import annotations
 
 import math
 import struct
+from functools import partial
 from typing import Any
 
 import msgpack
 import pytest
 
-from zswarm.net import wire
+from zswarm import testing, wire
 
 L, N, J = 25.0, 10, 2
 EMPTY = wire.NONE_STAMP
 
 
-def state(**kw: Any) -> wire.State:
-    base: dict[str, Any] = dict(
-        t=7, id=3, x=(1.0, 2.0), a_r=2.0, s=True, own=(0.0, 0.0, EMPTY), offer=(3.0, 4.0, 5)
-    )
-    base.update(kw)
-    return wire.State(**base)
-
-
-def obs(**kw: Any) -> wire.Obs:
-    base: dict[str, Any] = dict(
-        t=7,
-        id=3,
-        x=(1.0, 2.0),
-        targets=((1, 5.0, 6.0),),
-        roster=(0, 3, 4),
-        joined=False,
-        lockstep=True,
-        wait=0.5,
-    )
-    base.update(kw)
-    return wire.Obs(**base)
-
-
-def cmd(**kw: Any) -> wire.Cmd:
-    base: dict[str, Any] = dict(t=7, id=3, v=(0.05, -0.05), s=False)
-    base.update(kw)
-    return wire.Cmd(**base)
-
-
-def tick(**kw: Any) -> wire.Tick:
-    base: dict[str, Any] = dict(
-        t=4, ids=(0, 2), x=(1.0, 1.0, 2.0, 2.0), s=(True, False), y=(3.0, 3.0, 4.0, 4.0),
-        covered=(True, False), engaged=1, covered_sum=3, engaged_sum=5, steps=5, late=(2,),
-        duration=0.01, lockstep=True, final=False, dropped={"decode": 1},
-    )  # fmt: skip
-    base.update(kw)
-    return wire.Tick(**base)
+# This file's situation: agent 3 at tick 7, with a sighting to offer.
+state = partial(testing.state, t=7, id=3, x=(1.0, 2.0), a_r=2.0, s=True, own=(0.0, 0.0, EMPTY),
+                offer=(3.0, 4.0, 5))  # fmt: skip
+obs = partial(testing.obs, t=7, id=3, x=(1.0, 2.0), targets=((1, 5.0, 6.0),), roster=(0, 3, 4), joined=False,
+              lockstep=True, wait=0.5)  # fmt: skip
+cmd = partial(testing.cmd, t=7, id=3, v=(0.05, -0.05), s=False)
+tick = partial(
+    testing.tick, t=4, ids=(0, 2), x=(1.0, 1.0, 2.0, 2.0), s=(True, False), y=(3.0, 3.0, 4.0, 4.0),
+    covered=(True, False), engaged=1, covered_sum=3, engaged_sum=5, steps=5, late=(2,),
+    duration=0.01, lockstep=True, final=False, dropped={"decode": 1},
+)  # fmt: skip
 
 
 def reason(fn: Any, *args: Any) -> str:
@@ -225,7 +200,7 @@ def test_drops_count_by_reason() -> None:
 
 def bundle(states: list[wire.State] | None = None, t: int = 7) -> wire.Bundle:
     rows = states if states is not None else [state(id=i, x=(1.0 + i, 2.0)) for i in (4, 0, 3)]
-    return wire.Bundle.of(t, rows)
+    return testing.bundle(t, rows)
 
 
 def bundle_raw(b: wire.Bundle, **columns: bytes) -> bytes:
@@ -288,13 +263,10 @@ def test_bad_bundles_are_refused_whole_with_a_reason() -> None:
 # ------------------------------------------------------------------ Event
 
 
-def event(**kw: Any) -> wire.Event:
-    base: dict[str, Any] = dict(
-        t=12, wall=1700000000.25, source="world", kind="agent_leave", subject="agent/3",
-        detail={"missing": 2, "ratio": 0.5, "why": "token", "clean": True},
-    )  # fmt: skip
-    base.update(kw)
-    return wire.Event(**base)
+event = partial(
+    testing.event, t=12, wall=1700000000.25, source="world", kind="agent_leave", subject="agent/3",
+    detail={"missing": 2, "ratio": 0.5, "why": "token", "clean": True},
+)  # fmt: skip
 
 
 def test_event_keys_lie_under_their_sources_prefix() -> None:
@@ -317,7 +289,7 @@ def test_event_keys_lie_under_their_sources_prefix() -> None:
 def test_events_round_trip_exactly() -> None:
     e = event()
     assert wire.decode_event(e.encode(), "world") == e
-    unknown = event(t=-1, source="agent/4", subject="agents", detail={})
+    unknown = event(t=-1, source="agent/4", kind="quarantine", subject="agents", detail={})
     assert wire.decode_event(unknown.encode(), "agent/4") == unknown
 
 
@@ -378,7 +350,9 @@ def test_history_replies_carry_validated_ticks_in_chunks() -> None:
     assert wire.decode_history(empty.encode(), L, N, J) == (empty, [])
     big = [tick(t=t, ids=tuple(range(N)), x=(1.0,) * 2 * N, s=(False,) * N).encode() for t in range(2000)]
     parts = wire.history_replies(0, 1999, big)
-    assert len(parts) > 1 and all(len(p.encode()) <= wire.MAX_BYTES for p in parts)
+    # Each reply fits in one Zenoh batch (64 KiB): a fragmented reply stalls a
+    # one-thread Zenoh runtime (wire/world.py, HISTORY_REPLY_BYTES).
+    assert len(parts) > 1 and all(len(p.encode()) <= 64 * 1024 - 1024 for p in parts)
     assert [t for p in parts for t in map(wire.tick_number, p.ticks)] == list(range(2000))
 
 

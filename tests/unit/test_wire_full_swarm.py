@@ -10,7 +10,7 @@ from typing import Any
 import msgpack
 import pytest
 
-from zswarm.net import wire
+from zswarm import testing, wire
 
 L, N, T = 25.0, 10, 7
 EMPTY = wire.NONE_STAMP
@@ -21,13 +21,12 @@ def row(i: int, **kw: Any) -> wire.State:
         t=T, id=i, x=(1.0 + i, 2.0), a_r=2.0, s=False, own=(0.0, 0.0, EMPTY),
         offer=(3.0, 4.0, 5) if i % 2 else (0.0, 0.0, EMPTY),
     )  # fmt: skip
-    base.update(kw)
-    return wire.State(**base)
+    return testing.state(**{**base, **kw})
 
 
 def full(i: int | None = None, **kw: Any) -> bytes:
     """A bundle of agents 0..N-1 at tick T, row i changed by kw."""
-    return wire.Bundle.of(T, [row(j, **kw) if j == i else row(j) for j in range(N)]).encode()
+    return testing.bundle(T, [row(j, **kw) if j == i else row(j) for j in range(N)]).encode()
 
 
 def reason(fn: Any, *args: Any) -> str:

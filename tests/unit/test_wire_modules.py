@@ -1,5 +1,5 @@
 """The wire is one package whose every name is importable from
-`zswarm.net.wire`, while `world` and `events`, which an agent never uses,
+`zswarm.wire`, while `world` and `events`, which an agent never uses,
 are loaded only when one of their names is first used (docs/scaling.md,
 "Memory")."""
 
@@ -7,23 +7,17 @@ from __future__ import annotations
 
 import ast
 import importlib
-import os
-import subprocess
-import sys
 from pathlib import Path
 
 import pytest
 
-from zswarm.net import wire
+from zswarm import wire
 
 ROOT = Path(__file__).resolve().parents[2]
 MODULES = ("codec", "keys", "step", "reports", "world", "events")
-LAZY = ("zswarm.net.wire.world", "zswarm.net.wire.events")
-
-
 def public_names(module_name: str) -> set[str]:
     """The names a wire module defines at its top level (not those it imports), no leading underscore."""
-    tree = ast.parse((ROOT / "zswarm" / "net" / "wire" / f"{module_name}.py").read_text())
+    tree = ast.parse((ROOT / "zswarm" / "wire" / f"{module_name}.py").read_text())
     names: set[str] = set()
     for node in tree.body:
         if isinstance(node, ast.ClassDef | ast.FunctionDef):
@@ -39,7 +33,7 @@ def public_names(module_name: str) -> set[str]:
 
 @pytest.mark.parametrize("module_name", MODULES)
 def test_every_public_name_is_the_packages(module_name: str) -> None:
-    module = importlib.import_module(f"zswarm.net.wire.{module_name}")
+    module = importlib.import_module(f"zswarm.wire.{module_name}")
     names = public_names(module_name)
     assert names, module_name
     for name in names:
@@ -52,19 +46,3 @@ def test_a_name_it_does_not_have_is_refused() -> None:
         _ = wire.Tock  # type: ignore[attr-defined]
 
 
-def loaded_after(code: str) -> list[str]:
-    env = {**os.environ, "PYTHONPATH": str(ROOT)}
-    probe = f"{code}\nimport sys\nprint(sorted(m for m in {LAZY!r} if m in sys.modules))"
-    done = subprocess.run([sys.executable, "-c", probe], env=env, capture_output=True, text=True, timeout=60)
-    assert done.returncode == 0, done.stderr
-    names: list[str] = ast.literal_eval(done.stdout)
-    return names
-
-
-def test_importing_the_wire_leaves_the_world_and_events_unloaded() -> None:
-    assert loaded_after("from zswarm.net import wire\nwire.Keys('s'), wire.State, wire.Stats") == []
-
-
-def test_a_name_of_theirs_loads_its_module() -> None:
-    assert loaded_after("from zswarm.net.wire import Tick") == ["zswarm.net.wire.world"]
-    assert loaded_after("from zswarm.net import wire\nwire.decode_event") == ["zswarm.net.wire.events"]

@@ -2,29 +2,14 @@
 delay line of its command loop, its localisation jitter, and one robot of it
 as a `Body`.
 
-This module owns how a simulated differential-drive robot moves. The
-vectorised parts (`DriveState`, `Limits`, `drive_substep`, `CommandLine`,
+The vectorised parts (`DriveState`, `Limits`, `drive_substep`, `CommandLine`,
 `standard_normal`; a leading robot axis) step every robot of the in-process
-robot experiment (`zswarm.repro.robots`, through `drive_substep`'s compiled
-twin in `zswarm.body.diffdrive_compiled`, the same bits); `DiffDriveBody`
-steps one robot of an agent process with the same functions on a one-row
-axis, so that a robot in its own process moves as it does in the experiment.
-
-Units. Lengths are arena units (one unit is `unit_m` metres: rho in the robot
-set-up), velocities units per tick, one tick 1 / `tick_hz` seconds, times in
-seconds.
-
-The body (`drive_substep`, integrated in `substeps` parts per tick) turns
-toward the active command's direction with a turn rate and an angular
-acceleration limit that let it stop on the commanded heading, and drives
-forward at |v_cmd| max(0, cos(heading error)) within a linear acceleration
-limit and the wheel speed the turn leaves, v_a (1 - |omega| / omega_max). So
-a robot facing away turns on the spot first, never exceeds v_a and never
-moves sideways. A command reaches the wheels `latency_s` after it is issued
-(`CommandLine`); until then the previous one drives. A pose report is the
-true position plus Gaussian jitter, one draw per robot and tick.
-
-Every figure below is a named constant with its source.
+robot experiment (`zswarm.repro.robots`, through the compiled twin in
+`zswarm.body.diffdrive_compiled`); `DiffDriveBody` steps one robot of an
+agent process with the same functions on a one-row axis. Lengths are arena
+units (`unit_m` metres each), velocities units per tick, times seconds.
+Every figure below is a named constant with its source; what the model does
+is docs/hardware.md, "Bodies".
 """
 
 from __future__ import annotations
@@ -35,6 +20,7 @@ from typing import Protocol
 
 import numpy as np
 
+from zswarm.body.base import BodySetup
 from zswarm.core import rng
 from zswarm.core.state import F64
 from zswarm.params import ParamError, Params
@@ -335,6 +321,20 @@ class DiffDriveBody:
         self.pending: list[tuple[int, F64]] = []
         self.wheels: F64 = np.zeros((1, 2))
         self.stopped = False
+
+    @classmethod
+    def check(cls, setup: BodySetup) -> None:
+        DriveSpec.from_dict(dict(setup.config), setup.source)
+
+    @classmethod
+    def from_setup(cls, setup: BodySetup) -> DiffDriveBody:
+        """A robot of the figures in `setup.config` (`DriveSpec` fields; the sourced ones by default)."""
+        spec = DriveSpec.from_dict(dict(setup.config), setup.source)
+        return cls(setup.agent_id, setup.params, spec, setup.start)
+
+    @property
+    def tick_hz(self) -> float:
+        return self.spec.tick_hz
 
     def _substep(self, now: float) -> int:
         return round(now * self.per_s)

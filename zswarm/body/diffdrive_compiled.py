@@ -1,17 +1,14 @@
 """`drive_substep` compiled with numba, for the in-process robot experiment.
 
-The experiment steps six robots through 25 substeps a tick, thousands of
-ticks a reproduction; as numpy calls on six-element arrays that is almost all
-per-call overhead. Here one call drives every robot through a span of
-substeps under one command, the same formulas in the same order, with the
-same bits as `drive_substep` called once per substep (a test): the command's
-speed and direction come from `command_course` (numpy's arctan2 can differ
-from libm's in the last bit, so it stays numpy), cos and sin are libm's in
-both (numpy's give the same bits on the inputs tested), and `%` is Python's
-floored remainder in both.
-
-Agent processes keep the numpy `drive_substep` (`DiffDriveBody`): a robot
-process steps one robot in real time and has no need to import numba.
+The experiment steps six robots through 25 substeps a tick; as numpy calls on
+six-element arrays that is almost all per-call overhead. Here one call drives
+every robot through a span of substeps under one command, the same formulas
+in the same order, with the same bits as `drive_substep` once per substep (a
+test): the command's course comes from `command_course` (numpy's arctan2 can
+differ from libm's in the last bit), cos and sin are libm's in both, and `%`
+is Python's floored remainder in both. Agent processes keep the numpy
+`drive_substep` and never import numba (docs/hardware.md, "One tick in
+hardware mode").
 """
 
 from __future__ import annotations

@@ -6,7 +6,7 @@ import math
 
 import numpy as np
 
-from zswarm.body import Localisation
+from zswarm.body.base import BodySetup, Localisation, refuse_unknown
 from zswarm.core import agents as rules
 from zswarm.params import Params
 
@@ -26,6 +26,15 @@ class HolonomicBody:
         self.x = np.array([start], dtype=np.float64)
         self.heading = 0.0
         self.stopped = False
+
+    @classmethod
+    def check(cls, setup: BodySetup) -> None:
+        refuse_unknown(setup.config, (), setup.source)  # it has no figures
+
+    @classmethod
+    def from_setup(cls, setup: BodySetup) -> HolonomicBody:
+        cls.check(setup)
+        return cls(setup.params, setup.start)
 
     def pose(self, now: float) -> Localisation:
         return float(self.x[0, 0]), float(self.x[0, 1]), self.heading

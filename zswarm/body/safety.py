@@ -1,16 +1,10 @@
 """The safety rules an agent applies around its body, as pure functions.
 
-This module owns the geofence: the region a body must stay in, and what an
-agent commands when its body is outside. (The stale stop and the stop on
-SIGTERM are the agent's: `zswarm.net.agent_logic`.)
-
-A geofence of margin g is the square [g, L - g]^2. Its default margin is 0,
-the arena's walls: the strategy keeps agents rho/2 inside them (step 9's
-clamp, which a simulated body applies too), so a body reaches the fence only
-when something is wrong (a drifting robot, a driver that overshoots). A body
-outside the fence is turned back: the strategy's command is replaced by one
-straight toward the nearest point of the fence, at most v_a and not beyond
-that point, until it is inside again.
+This module owns the geofence: the square [g, L - g]^2 of margin g a body
+must stay in, and the command that turns a body outside it back (straight
+toward the nearest point of the fence, at most v_a and not beyond that
+point). The stale stop and the stop on SIGTERM are the agent's
+(`zswarm.net.pilot`). docs/hardware.md, "Safety".
 """
 
 from __future__ import annotations

@@ -20,7 +20,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from zswarm.core import rng
-from zswarm.core.constants import R_FLOOR
+from zswarm.core.constants import R_FLOOR, SPEED_TOLERANCE
 from zswarm.core.state import F64, I64, NONE, Agents
 from zswarm.params import Params
 
@@ -193,14 +193,17 @@ def repulsion_velocity(x: F64, cand_x: F64, nbr_order: I64, alpha: F64, d: int) 
     order: the summation order both engines share.
     """
     n, kk = nbr_order.shape
+    # Each pair's terms at once (elementwise: the same numbers pair by pair),
+    # then summed one neighbour after another, in that order.
+    other = cand_x[nbr_order]
+    dx = x[:, 0, None] - other[:, :, 0]
+    dy = x[:, 1, None] - other[:, :, 1]
+    w = pair_weight(np.sqrt(dx * dx + dy * dy), d)
+    wx, wy = w * dx, w * dy
     acc = np.zeros((n, 2))
     for q in range(kk):
-        other = cand_x[nbr_order[:, q]]
-        dx = x[:, 0] - other[:, 0]
-        dy = x[:, 1] - other[:, 1]
-        w = pair_weight(np.sqrt(dx * dx + dy * dy), d)
-        acc[:, 0] = acc[:, 0] + w * dx
-        acc[:, 1] = acc[:, 1] + w * dy
+        acc[:, 0] = acc[:, 0] + wx[:, q]
+        acc[:, 1] = acc[:, 1] + wy[:, q]
     # alpha**d outside the sum: the sum then does not depend on a_R, so an
     # engine can form it in the same pass that finds the neighbours.
     out: F64 = power(alpha, d)[:, None] * acc
@@ -216,6 +219,19 @@ def limit_speed(v: F64, params: Params) -> F64:
         scale = np.where(s > 0, params.v_agent / np.where(s > 0, s, 1.0), 1.0)
     out: F64 = v * scale[:, None]
     return out
+
+
+def clip_commands(v: F64, params: Params) -> F64:
+    """The world's check of commanded velocities before step 9: a speed
+    clearly above v_a (beyond SPEED_TOLERANCE) is scaled to v_a, because the
+    world does not trust agents; any other is left to the last bit. Returns
+    a new array."""
+    v = v.copy()
+    speed = np.sqrt(v[:, 0] * v[:, 0] + v[:, 1] * v[:, 1])
+    over = speed > params.v_agent * (1.0 + SPEED_TOLERANCE)
+    if over.any():
+        v[over] *= (params.v_agent / speed[over])[:, None]
+    return v
 
 
 def move(x: F64, v: F64, params: Params) -> F64:

@@ -1,21 +1,16 @@
 """The agents' rules for ONE agent, in plain Python floats and ints.
 
-Why this exists: an agent process steps a single agent per tick, and calling
-the array functions of `zswarm.core.agents` on one-row arrays is dominated by
-numpy's per-call overhead (about 320 µs for `decide` with 50 candidates, where
-the arithmetic itself is a few hundred float operations). These functions do
-the same work with the `math` module and Python scalars.
-
-The contract: every function here must stay operation-for-operation equal to
-its counterpart in `agents.py` (same IEEE double operations, in the same
-order, the same tie-breaks), so an agent stepped here gives the very bits of
-the simulator's row.
-`tests/parity/test_one_agent.py` compares the two exactly over thousands of random
-configurations; a change to `agents.py` must be repeated here (and in the
-numba engine), or that test fails.
-
-Inputs are what `ndarray.tolist()` gives: candidates sorted by id ascending,
-the stepped agent among them.
+An agent process steps a single agent per tick, and the array functions of
+`zswarm.core.agents` on one-row arrays are dominated by numpy's per-call
+overhead (about 320 µs for `decide` with 50 candidates); these do the same
+work with `math` and Python scalars. Every function here must stay
+operation-for-operation equal to its counterpart in `agents.py` (same IEEE
+operations, order and tie-breaks): tests/parity/test_one_agent.py compares
+the two exactly, and a change to `agents.py` must be repeated here (and in
+the numba engine). An agent runs `engagement_one` (2), `sight_one` (3) and
+`decide_one` (4-8; its step 4 `nearest_one`, which the dashboard also uses);
+inputs are what `ndarray.tolist()` gives, candidates sorted by id, the
+stepped agent among them. docs/development.md, "Layout".
 """
 
 from __future__ import annotations
@@ -23,9 +18,9 @@ from __future__ import annotations
 import bisect
 import math
 from collections.abc import Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from operator import mul as _mul
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 
 from zswarm.core import rng
 from zswarm.core.constants import NONE, R_FLOOR
@@ -55,6 +50,11 @@ class Row:
     p_att: tuple[float, float]
     t_att: int
     tracking: bool
+
+    def replace(self, **changes: Any) -> Row:
+        """A copy with these fields changed: what a strategy returns
+        (`view.me.replace(v=..., tracking=...)`, docs/strategy.md)."""
+        return replace(self, **changes)
 
     @classmethod
     def from_agents(cls, agents: Agents, q: int) -> Row:
@@ -129,6 +129,12 @@ def _powers(bases: list[float], d: int) -> list[float]:
     return [1.0] * len(bases) if out is None else out
 
 
+def engagement_one(row: Row) -> bool:
+    """Phase 2 (step 2) for one agent: its S as left by the last step. The
+    agent reports it with its command; the world counts the reports."""
+    return row.tracking
+
+
 def sight_one(row: Row, seen: Sequence[tuple[float, float]], t: int, params: Params) -> Row:
     """Step 3 (agents.sight) at the row's position `row.x`.
 
@@ -165,6 +171,33 @@ def shared_memory_one(row: Row, t: int, params: Params) -> tuple[tuple[float, fl
     return row.p_self, row.t_self
 
 
+def nearest_one(
+    x0: float, x1: float, me: int, cand_ids: Sequence[int], xs: Sequence[float], ys: Sequence[float], k: int
+) -> list[int]:
+    """Step 4 (agents.neighbours) for the agent `me` at (x0, x1): the indices
+    of its k nearest other candidates, nearest first.
+
+    The candidates are `cand_ids` (ascending, `me` among them or not) at
+    (xs[j], ys[j]). As in agents.neighbours: squared distances (candidate
+    minus self), the rows of `me` at +inf, a stable sort (ties: the lower
+    index, so the lower id; NaNs last, in index order), the first
+    min(k, m - 1).
+    """
+    m = len(cand_ids)
+    d2 = [(a - x0) * (a - x0) + (b - x1) * (b - x1) for a, b in zip(xs, ys, strict=True)]
+    j = bisect.bisect_left(cand_ids, me)  # ids ascending: its rows (one, normally) from here
+    while j < m and cand_ids[j] == me:
+        d2[j] = _INF
+        j += 1
+    total = sum(d2)  # NaN exactly when some d2 is: all are >= 0 (at most inf)
+    if total == total:
+        order = sorted(range(m), key=d2.__getitem__)
+    else:  # a NaN: numpy sorts NaNs last, in index order; Python's sort would not
+        order = sorted(range(m), key=lambda i: (True, 0.0) if d2[i] != d2[i] else (False, d2[i]))
+    # min(k, m - 1) is -1 only when m = 0, and then the slice is empty.
+    return order[: min(k, m - 1)]
+
+
 def decide_one(
     row: Row,
     cand_ids: Sequence[int],
@@ -184,25 +217,11 @@ def decide_one(
     me = row.id
     x0, x1 = row.x
     memory = params.memory
-    m = len(cand_ids)
     xs = cand_rows[0::4]
     ys = cand_rows[1::4]
 
-    # 4. agents.neighbours: squared distances (candidate minus self), self at
-    # +inf, a stable sort (ties: the lower index, so the lower id), the first kk.
-    d2 = [(a - x0) * (a - x0) + (b - x1) * (b - x1) for a, b in zip(xs, ys, strict=True)]
-    j = bisect.bisect_left(cand_ids, me)  # ids ascending: its rows (one, normally) from here
-    while j < m and cand_ids[j] == me:
-        d2[j] = _INF
-        j += 1
-    kk = min(params.k, m - 1)
-    total = sum(d2)  # NaN exactly when some d2 is: all are >= 0 (at most inf)
-    if total == total:
-        order = sorted(range(m), key=d2.__getitem__)
-    else:  # a NaN: numpy sorts NaNs last, in index order; Python's sort would not
-        order = sorted(range(m), key=lambda i: (True, 0.0) if d2[i] != d2[i] else (False, d2[i]))
-    # kk = -1 only when m = 0, and then both slices are empty.
-    nbr = order[:kk]
+    # 4. agents.neighbours
+    nbr = nearest_one(x0, x1, me, cand_ids, xs, ys, params.k)
 
     # 5. agents.attraction: the first maximum of the valid stamps, nearest
     # first (a stamp is valid while t <= stamp + M: `_valid`, written out).

@@ -1,18 +1,13 @@
 """Counter-based random numbers: one stream per (seed, purpose, entity).
 
-Why counter-based rather than `numpy.random.Generator` objects: a draw is a
-pure function of (seed, purpose, entity id, step), so
-
-* agent i draws the same r at step t in the simulator, in the fast engine and
-  alone in its own process, even after a restart or a missed tick (no stream
-  position to keep in sync);
-* the numba engine computes the identical bits (`zswarm.sim.engine` carries a
-  scalar copy of `mix64`; a test keeps the two equal);
-* nothing touches numpy's or Python's global random state.
-
-The mixer is SplitMix64's finaliser (Steele, Lea & Flood 2014), applied in a
-chain over the key words, in the style of Random123's counter-based
-generators (Salmon et al. 2011). A 53-bit mantissa gives U[0, 1).
+A draw is a pure function of (seed, purpose, entity id, step), so agent i
+draws the same r at step t in the simulator, the fast engine and its own
+process, with no stream position to keep in sync, and nothing touches a
+global random state; `zswarm.sim.engine` carries a scalar copy of `mix64`
+(a test keeps the two equal). The mixer is SplitMix64's finaliser (Steele,
+Lea & Flood 2014) chained over the key words, in the style of Random123
+(Salmon et al. 2011); a 53-bit mantissa gives U[0, 1). docs/strategy.md,
+"Choices where the strategy text is silent".
 """
 
 from __future__ import annotations
@@ -41,6 +36,10 @@ TARGET_INIT_Y = 5
 TARGET_INIT_HEADING = 6
 WAYPOINT_X = 7
 WAYPOINT_Y = 8
+# A strategy's own draws (`zswarm.core.strategy.View.uniform`): draw j of
+# agent i at step t is purpose STRATEGY + j, far above the paper's purposes.
+STRATEGY = 1 << 20
+STRATEGY_DRAWS = 1 << 16  # j in [0, STRATEGY_DRAWS)
 
 
 def _mix64(z: NDArray[np.uint64]) -> NDArray[np.uint64]:

@@ -2,7 +2,8 @@
 
 Every run of a sweep or an experiment gets its own seed, derived from a base
 seed, the grid point and the replicate number, so no two replicates share
-their random streams (`zswarm.core.rng` keys every stream by this seed).
+their random streams (`zswarm.core.rng` keys every stream by this seed;
+docs/reproduction.md, "The grid").
 """
 
 from __future__ import annotations

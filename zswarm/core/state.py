@@ -6,7 +6,7 @@ process (n = 1). Target arrays have a leading target axis of length J.
 
 Times are integer step numbers. A memory slot that holds nothing has the time
 `NONE`, chosen so that `NONE + M` cannot overflow and is always in the past:
-"valid at t" is then simply `t <= stamp + M`.
+"valid at t" is then simply `t <= stamp + M` (docs/strategy.md, "World").
 """
 
 from __future__ import annotations
@@ -63,7 +63,8 @@ class Targets:
     heading: F64  # (J, 2) unit heading vectors (no angles: no trig per step)
     waypoint: F64  # (J, 2)
     waypoint_age: I64  # (J,) steps since the waypoint was drawn
-    contacts: I64  # (J,) contact counter of the evasive policy
+    # (J,) contact counter of the evasive policy (-1: no contact yet, evasive_start = waypoints)
+    contacts: I64
     dash: I64  # (J,) steps of dash still to go (0 = not dashing)
 
     def copy(self) -> Targets:
@@ -151,9 +152,14 @@ def initial_targets(params: Params) -> Targets:
         heading=np.stack([np.cos(phi), np.sin(phi)], axis=1),
         waypoint=waypoint,
         waypoint_age=np.zeros(J, dtype=np.int64),
-        contacts=np.zeros(J, dtype=np.int64),
+        # -1: the evasive target has not met an agent yet, and follows waypoints until it does.
+        contacts=np.full(J, -1 if _waypoints_first(params) else 0, dtype=np.int64),
         dash=np.zeros(J, dtype=np.int64),
     )
+
+
+def _waypoints_first(params: Params) -> bool:
+    return params.policy == "evasive" and params.evasive_start == "waypoints"
 
 
 def draw_waypoints(params: Params, target_ids: I64, t: I64 | int) -> F64:

@@ -1,9 +1,9 @@
-"""The reference step of the whole world, in the canonical order of docs/strategy.md.
+"""The reference step of the whole world, with agents absent or not, and the tally of a run.
 
-This is the plain numpy composition of the rules in `agents` and `targets`;
-the fast engine (`zswarm.sim.engine`) must reproduce it, and the distributed
-runtime splits it between the world process (steps 1, 2, 9) and the agent
-processes (steps 3 to 8).
+The step itself is `zswarm.core.phases.step` (the phases of docs/strategy.md
+in their one order); this module steps the agents present only, applies a
+membership, and sums the facts behind Xi and Theta. The fast engine
+(`zswarm.sim.engine`) must reproduce it.
 """
 
 from __future__ import annotations
@@ -13,19 +13,11 @@ from dataclasses import dataclass, replace
 import numpy as np
 from numpy.typing import NDArray
 
-from zswarm.core import agents as rules
+from zswarm.core import phases
 from zswarm.core.membership import Membership
+from zswarm.core.phases import StepFacts
 from zswarm.core.state import World, rejoined
-from zswarm.core.targets import contact_d2, coverage, move_targets
 from zswarm.params import Params
-
-
-@dataclass(frozen=True)
-class StepFacts:
-    """What step t measured: coverage per target and the engaged count."""
-
-    covered: NDArray[np.bool_]  # (J,) cov(m, t)
-    engaged: int  # sum of S_i as left by step t-1
 
 
 def step(world: World, params: Params, alive: NDArray[np.bool_] | None = None) -> tuple[World, StepFacts]:
@@ -38,33 +30,13 @@ def step(world: World, params: Params, alive: NDArray[np.bool_] | None = None) -
     their random streams and tie-breaks), as the runtime's roster is.
     """
     if alive is None or alive.all():
-        return _step(world, params)
+        return phases.step(world, params)
     rows = np.flatnonzero(alive)
-    sub, facts = _step(World(world.t, world.agents.take(rows), world.targets), params)
+    sub, facts = phases.step(World(world.t, world.agents.take(rows), world.targets), params)
     full = world.agents.copy()
     for name in full.__dataclass_fields__:
         getattr(full, name)[rows] = getattr(sub.agents, name)
     return World(sub.t, full, sub.targets), facts
-
-
-def _step(world: World, params: Params) -> tuple[World, StepFacts]:
-    t, a = world.t, world.agents
-    # 1. Targets see the agents at x[t], coverage is recorded, they move.
-    d2 = contact_d2(world.targets.y, a.x)
-    covered = coverage(d2, params)
-    targets = move_targets(world.targets, a.x, d2, t, params)
-    # 2. Engagement: the tracking states left by step t-1.
-    engaged = int(a.tracking.sum())
-    # 3. Own sightings, against the targets' new positions.
-    p_self, t_self = rules.sight(a.x, a.p_self, a.t_self, targets.y, t, params)
-    a = replace(a, p_self=p_self, t_self=t_self)
-    # 4-8. Every agent decides from the same snapshot (synchronous update).
-    share_p, share_t = rules.shared_memory(a.p_self, a.t_self, a.p_att, a.t_att, t, params)
-    cands = rules.Candidates(ids=a.ids, x=a.x, share_p=share_p, share_t=share_t)
-    a = rules.decide(a, cands, t, params)
-    # 9. Move and clamp; the stored velocity stays as decided.
-    a = replace(a, x=rules.move(a.x, a.v, params))
-    return World(t=t + 1, agents=a, targets=targets), StepFacts(covered, engaged)
 
 
 def step_members(world: World, params: Params, members: Membership) -> tuple[World, StepFacts]:

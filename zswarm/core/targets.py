@@ -128,12 +128,15 @@ def move_targets(targets: Targets, x: F64, d2: F64, t: int, params: Params) -> T
             if tg.dash[m] == 0:
                 tg.contacts[m] = 0
         elif len(near):
-            tg.contacts[m] += 1
+            # A counter below 0 means "never met" (evasive_start = waypoints).
+            tg.contacts[m] = max(tg.contacts[m], 0) + 1
             _flee(pos, heading, near, params)
             if tg.contacts[m] >= params.t_limit:
                 tg.dash[m] = params.t_evade
                 if params.t_evade == 0:
                     tg.contacts[m] = 0
+        elif tg.contacts[m] < 0:  # not met yet: the non-evasive policy until the first contact
+            _waypoint_move(m, tg, t, params)
         elif params.evasion == "coast":
             tg.contacts[m] = max(tg.contacts[m] - 1, 0)
             _straight(pos, heading, params)

@@ -5,9 +5,8 @@ the swarm's router (the same Zenoh flags as every process, `zconfig`), the
 live frame source on it, the web server on 127.0.0.1, and the fault
 buttons' action. It prints ``ready http://HOST:PORT/`` on stdout once the
 page is served (`zswarm up --dash` waits for that line and shows it).
-
-The dashboard only listens: it publishes nothing and holds no token, so a
-swarm under access control needs no rule for it beyond reading.
+It only listens: it publishes nothing and holds no token.
+docs/monitoring.md, "Dashboard".
 """
 
 from __future__ import annotations
@@ -18,9 +17,11 @@ import signal
 import time
 from pathlib import Path
 
+from zswarm import wire
 from zswarm.dash.live import LiveSource
 from zswarm.dash.server import MAX_RATE, FaultAction, serve
-from zswarm.net import lifecycle, wire, zconfig
+from zswarm.net import lifecycle, zconfig
+from zswarm.net.agreement import check_world
 from zswarm.params import ParamError, Params, add_param_arguments, params_from_args
 
 FREEZE_SECONDS = 3.0  # how long the freeze button freezes an agent
@@ -42,25 +43,15 @@ def configure(parser: argparse.ArgumentParser) -> None:
         "--max-rate", type=float, default=MAX_RATE, help="frames a second to each page (default 10)"
     )
     lifecycle.add_sched_argument(g, "batch")
-    zconfig.add_zenoh_arguments(parser)
+    zconfig.add_zenoh_arguments(parser, connect_timeout=zconfig.TOOL_CONNECT_TIMEOUT)
     add_param_arguments(parser)
-
-
-def up_argv(endpoint: str, common: list[str], run_dir: Path, port: int, controls: bool = False) -> list[str]:
-    """The command line `zswarm up --dash` starts the dashboard with (from
-    the command's name on, as `up` starts every child): `endpoint` is the
-    router's, `common` the flags up gives every process (swarm, lease,
-    --config). `port` should be a fixed one, so that a dashboard started
-    again serves the address up printed."""
-    argv = ["dash", "--run-dir", str(run_dir), "--port", str(port), "--connect", endpoint, *common]
-    return [*argv, "--controls"] if controls else argv
 
 
 def fault_command(run_dir: Path) -> FaultAction:
     """A fault button's action: the request `zswarm fault RUN_DIR ACTION
     agent/<id>` sends to the `zswarm up` running in `run_dir`, which applies
     it as any fault and logs it as an Event."""
-    from zswarm.faults.control import request
+    from zswarm.launch.control import request
 
     def apply(action: str, agent: int) -> str:
         body: dict[str, object] = {"action": action, "target": f"agent/{agent}"}
@@ -91,6 +82,7 @@ def check_args(args: argparse.Namespace) -> None:
         raise ParamError(f"--max-rate={args.max_rate} is not allowed: in (0, 60]")
     if args.controls and not args.run_dir:
         raise ParamError("--controls needs --run-dir: faults are applied to the swarm of a run directory")
+    lifecycle.check_port_free(args.host, args.port, "--port")  # before anything connects
 
 
 def run(args: argparse.Namespace) -> int:
@@ -101,7 +93,8 @@ def run(args: argparse.Namespace) -> int:
     fault = fault_command(Path(args.run_dir)) if args.controls else None
 
     def body(shell: lifecycle.Shell) -> int:
-        transport = shell.open_transport()
+        transport = shell.open_zenoh()
+        check_world(transport, keys, params, "this dashboard", "dash", watch=shell.watch)
         source = LiveSource(transport.session, keys, params, time.time)
         shell.at_end(source.close)  # before the transport closes: registered after it
         asyncio.run(_serve(args, shell, source, fault, params.k))
@@ -117,11 +110,16 @@ async def _serve(args: argparse.Namespace, shell: lifecycle.Shell, source: LiveS
     for sig in (signal.SIGINT, signal.SIGTERM, signal.SIGHUP):
         loop.add_signal_handler(sig, stop.set)
 
+    ended: list[Exception] = []
+
     async def watch() -> None:
         while not stop.is_set():
             try:
                 shell.watch.check()
             except SystemExit:
+                stop.set()
+            except Exception as exc:  # the parameter check: said once the server is down
+                ended.append(exc)
                 stop.set()
             await asyncio.sleep(lifecycle.ParentWatch.PERIOD)
 
@@ -130,8 +128,12 @@ async def _serve(args: argparse.Namespace, shell: lifecycle.Shell, source: LiveS
         lifecycle.log("dash", f"serving {url} (swarm {args.swarm}; controls {'on' if fault else 'off'})")
 
     watcher = asyncio.create_task(watch())
+    stopped = asyncio.create_task(stop.wait())  # a task: cancelled, not left unawaited, if serving fails
     try:
         await serve(source, args.host, args.port, fault is not None, fault, k=k, max_rate=args.max_rate,
-                    on_ready=ready, until=stop.wait())  # fmt: skip
+                    on_ready=ready, until=stopped)  # fmt: skip
     finally:
         watcher.cancel()
+        stopped.cancel()
+    if ended:
+        raise ended[0]

@@ -4,11 +4,9 @@ This module owns the `Frame` (what a live swarm, a recording or a replay
 hands the dashboard for one tick), its JSON form (what the server sends to
 the page, and what a recording may store), and `FrameSource`, the one
 thing the dashboard server reads. It touches no network and no file.
-
-A frame's JSON is a plain object with the field names below; `agents`
-maps an agent id, written as a decimal string because JSON keys are
-strings, to that agent's detail. `frame_from_json` refuses anything that
-is not of this shape with a `FrameError` naming the field.
+In the JSON `agents` maps an agent id, as a decimal string, to its detail;
+`frame_from_json` refuses any other shape with a `FrameError` naming the
+field. docs/monitoring.md, "The page's protocol".
 """
 
 from __future__ import annotations
@@ -18,7 +16,8 @@ from collections.abc import AsyncIterator, Sequence
 from dataclasses import dataclass, field
 from typing import Any, Protocol
 
-from zswarm.net import wire
+from zswarm import wire
+from zswarm.core.one_agent import nearest_one
 
 
 class FrameError(ValueError):
@@ -218,23 +217,26 @@ def frame_from_json(d: Any) -> Frame:
 
 
 def neighbours(f: Frame, agent: int, k: int) -> tuple[int, ...]:
-    """Agent `agent`'s k neighbours in this frame (`nearest`). The page
-    computes the same in JavaScript when an agent is clicked."""
+    """Agent `agent`'s k neighbours in this frame (`nearest`): what the
+    server sends the page for a clicked agent."""
     return nearest(f.ids, f.x, agent, k, f"tick {f.t}")
 
 
 def nearest(
     ids: Sequence[int], x: Sequence[tuple[float, float]], agent: int, k: int, where: str = "these poses"
 ) -> tuple[int, ...]:
-    """The k nearest other agents of `agent` by the strategy's rule
-    (docs/strategy.md, Step 4): by squared distance, ties to the lower id;
-    fewer when fewer are alive."""
+    """The k nearest other agents of `agent`, nearest first, by the
+    strategy's own selection (docs/strategy.md, Step 4:
+    `zswarm.core.one_agent.nearest_one`, ties to the lower id); fewer when
+    fewer are alive."""
     if agent not in ids:
         raise ValueError(f"agent {agent} is not alive at {where}")
     if k < 1:
         raise ValueError(f"k={k} is not allowed: at least 1")
-    x0, x1 = x[list(ids).index(agent)]
-    others = [
-        ((a - x0) * (a - x0) + (b - x1) * (b - x1), i) for i, (a, b) in zip(ids, x, strict=True) if i != agent
-    ]
-    return tuple(i for _, i in sorted(others)[:k])
+    order = list(range(len(ids)))
+    if any(ids[q] > ids[q + 1] for q in range(len(ids) - 1)):  # the selection takes ids ascending
+        order.sort(key=ids.__getitem__)
+    by_id = [ids[q] for q in order]
+    x0, x1 = x[ids.index(agent)]
+    picked = nearest_one(x0, x1, agent, by_id, [x[q][0] for q in order], [x[q][1] for q in order], k)
+    return tuple(by_id[j] for j in picked)

@@ -1,26 +1,11 @@
 """The live frame source: a running swarm read through Zenoh, without slowing it.
 
-This module owns how the dashboard reads a swarm. Two parts:
-
-* `LiveView`, a plain object that takes raw messages (the world's Ticks,
-  Stats, Events, the selected agents' States, the hub's Bundles) and makes
-  frames of them. It reads no clock and touches no network;
-* `LiveSource`, which feeds it from a Zenoh session.
-
-Why ring channels and not callbacks: the world publishes its Tick with
-blocking congestion control, so a reader that falls behind could hold the
-router, and through it the swarm. A ring channel is filled on Zenoh's
-thread without taking Python's lock and drops the oldest sample when
-full, so Zenoh's thread never waits for the dashboard; the dashboard
-drains the rings on its own thread, a few times a second. A Tick of each
-ring is only unpacked far enough to count late ticks; only the newest is
-decoded and checked in full.
-
-An agent's State and the hub's Bundle, N messages and one message a tick,
-are read only while someone has clicked an agent (`select`): the State
-gives its own sighting (its memory) and what it offers, the Bundle the
-offers of its neighbours, from which step 5 (docs/strategy.md) gives its
-attraction point exactly as the agent computes it.
+`LiveView` is a plain object that takes raw messages (the world's Ticks,
+Stats, Events, the selected agents' States, the hub's Bundles) and makes
+frames of them, reading no clock and touching no network; `LiveSource`
+feeds it from a Zenoh session through ring channels, drained on its own
+thread. docs/monitoring.md, "Dashboard" (How it reads the swarm, and why it
+does not slow it).
 """
 
 from __future__ import annotations
@@ -32,9 +17,9 @@ from typing import Any
 import msgpack
 import numpy as np
 
+from zswarm import wire
 from zswarm.core import agents as core_agents
 from zswarm.dash.frames import Frame, frame_of_tick, nearest
-from zswarm.net import wire
 from zswarm.net.counters import SwarmRefusals
 from zswarm.params import Params
 

@@ -1,41 +1,11 @@
 """The dashboard's web server: a static page and one websocket per viewer.
 
-This module owns what travels between a frame source and the browser. The
-page (``static/``: HTML, JavaScript and CSS, served from here, nothing from
-elsewhere) opens ``/ws`` and receives JSON messages:
-
-* ``{"type": "hello", "controls", "k", "replay", "history", "events"}`` once:
-  whether fault buttons are on, the swarm's k (for the neighbours of a
-  clicked agent), for a replay ``{"length", "first", "last"}`` (its number
-  of frames and the range of ticks it can seek to; null when live), the
-  metrics seen so far
-  (one row per frame read: t, wall, xi, theta, alive, duration_ms, late)
-  and the events so far; then at once the newest frame read, if any (its
-  events are in the hello), so a page opened on a paused or ended replay
-  shows where it stands;
-* ``{"type": "frame", "frame": ...}``: a frame (`frames.frame_to_json`), at
-  most `max_rate` a second per viewer. A viewer that is sent a frame gets
-  the newest one read; the frames it did not get are dropped, but their
-  events ride along in the next one it gets, so none is lost;
-* ``{"type": "reply", "ok", "text"}``: the answer to a fault button, or
-  why a replay command was refused;
-* ``{"type": "history", "history"}``: after a replay's seek, to every
-  viewer, the metric rows from the recording's start to where it landed,
-  which replace the page's (its plots show the recording up to that tick).
-
-The metric rows keep one per tick in the order of ticks: a frame whose tick
-is not past the last row's (a world restarted from its checkpoint, or a
-seek back) first removes the rows from its tick on.
-
-and sends ``{"type": "select", "ids": [...]}`` (the agents it shows the
-detail of; the source reads the union over viewers), ``{"type": "fault",
-"action": "kill" | "freeze" | "restart", "agent": i}`` (refused unless
-controls are on) and, for a replay, ``{"type": "replay", "op": "pause" |
-"resume" | "seek" | "speed", "value": ...}``; a seek's value is a tick
-(`zswarm.record.replay.ReplaySource.seek`), not a frame's index.
-
-The source is read by one task, and each viewer has its own sender: a
-slow viewer delays only itself, and nothing waits for a viewer.
+This module owns what travels between a frame source and the browser: the
+page (``static/``, served from here, nothing from elsewhere) and the JSON
+messages on ``/ws`` (hello, frame, neighbours, reply and history to the
+page; select, fault and replay from it). The source is read by one task,
+and each viewer has its own sender: a slow viewer delays only itself, and
+nothing waits for a viewer. docs/monitoring.md, "The page's protocol".
 """
 
 from __future__ import annotations
@@ -51,7 +21,7 @@ from typing import Any
 
 from aiohttp import WSMsgType, web
 
-from zswarm.dash.frames import Frame, FrameSource, frame_to_json
+from zswarm.dash.frames import Frame, FrameSource, frame_to_json, neighbours
 
 STATIC = Path(__file__).with_name("static")
 MAX_RATE = 10.0  # frames a second per viewer
@@ -106,6 +76,8 @@ class DashServer:
                  k: int | None = None, max_rate: float = MAX_RATE) -> None:  # fmt: skip
         if max_rate <= 0:
             raise ValueError(f"max_rate={max_rate} is not allowed: above 0")
+        if k is not None and k < 1:
+            raise ValueError(f"k={k} is not allowed: at least 1")
         self.source = source
         self.controls = controls and fault is not None
         self.fault = fault
@@ -120,6 +92,7 @@ class DashServer:
     def app(self) -> web.Application:
         app = web.Application()
         app.router.add_get("/", self.index)
+        app.router.add_get("/favicon.ico", self.favicon)  # asked for whatever the page says
         app.router.add_get("/ws", self.websocket)
         app.router.add_static("/static/", STATIC, show_index=False)
         app.cleanup_ctx.append(self._reading)
@@ -143,6 +116,9 @@ class DashServer:
 
     async def index(self, request: web.Request) -> web.FileResponse:
         return web.FileResponse(STATIC / "index.html")
+
+    async def favicon(self, request: web.Request) -> web.FileResponse:
+        return web.FileResponse(STATIC / "favicon.svg", headers={"Content-Type": "image/svg+xml"})
 
     def hello(self) -> dict[str, Any]:
         length = getattr(self.source, "length", None)
@@ -182,8 +158,17 @@ class DashServer:
             if f is None:
                 continue
             start = loop.time()
-            await viewer.ws.send_str(json.dumps({"type": "frame", "frame": frame_to_json(f)}))
+            nbrs = self.neighbours(f, viewer.selected)
+            msg = {"type": "frame", "frame": frame_to_json(f), "neighbours": nbrs}
+            await viewer.ws.send_str(json.dumps(msg))
             await asyncio.sleep(max(self.period - (loop.time() - start), 0.0))
+
+    def neighbours(self, f: Frame, selected: set[int]) -> dict[str, list[int]]:
+        """The k neighbours in `f` of each selected agent alive in it (none without k)."""
+        if self.k is None:
+            return {}
+        alive = set(f.ids)
+        return {str(i): list(neighbours(f, i, self.k)) for i in sorted(selected) if i in alive}
 
     def _select(self) -> None:
         select = getattr(self.source, "select", None)
@@ -203,6 +188,12 @@ class DashServer:
             if isinstance(ids, list):
                 viewer.selected = {i for i in ids if type(i) is int}
                 self._select()
+                f = self.latest
+                if f is not None:
+                    nbrs = self.neighbours(f, viewer.selected)
+                    await viewer.ws.send_str(
+                        json.dumps({"type": "neighbours", "t": f.t, "wall": f.wall, "neighbours": nbrs})
+                    )
         elif kind == "fault":
             ok, text = await self.apply_fault(msg.get("action"), msg.get("agent"))
             await viewer.ws.send_str(json.dumps({"type": "reply", "ok": ok, "text": text}))

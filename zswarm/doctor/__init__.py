@@ -1,40 +1,23 @@
 """`zswarm doctor`: check what a deployment needs and say what is wrong in words.
 
-Each check prints one line, ``OK``, ``WARN``, ``FAIL`` (or ``SKIP`` for a
-check not asked for) and a sentence; the exit status is 1 when any check
-failed. The checks, in order:
-
-* the TLS files given (`--ca`, `--cert`, `--key`): readable, parsed (with
-  the `cryptography` package if installed, else the `openssl` command),
-  valid now and not soon expiring, the key matching the certificate, the
-  certificate signed by the CA, the key readable by its owner only;
-* the router (`--connect`, default ``tcp/127.0.0.1:7447``): whether a TCP
-  connection gets through (refused, timed out, unknown host: each said in
-  words), then whether a Zenoh session opens, within `--timeout`;
-* the processes alive on the swarm (liveliness tokens under
-  ``zswarm/<swarm>/**/alive``), against `--agents N` if given, and the
-  other swarms the router carries when this one is empty;
-* versions: each process that answers the info query
-  (``zswarm/<swarm>/<source>/info``, which every process's shell answers) reports its
-  zswarm, wire and Zenoh versions; two wire versions on one swarm cannot
-  talk;
-* clock offsets against this host's clock, from the info replies (wall
-  time against the query's round trip), the Events heard for
-  `--listen-time` seconds (their `wall`), and the router's timestamps on
-  the Ticks it routes;
-* multicast scouting (`--multicast INTERFACE`): a scout on that interface
-  must find a peer this process starts on it, and lists the other Zenoh
-  nodes that answer.
+Each check prints one line, ``OK``, ``WARN``, ``FAIL`` or ``SKIP``, and a
+sentence (with `--format json`, a JSON object: ``{"status", "check",
+"text"}``); the exit status is 1 when any check failed. The checks, in
+order: the TLS files given (`tls`), the router, the processes alive on the
+swarm, their versions, clock offsets and multicast scouting.
+docs/deployment.md, "Doctor" says what each finds.
 """
 
 from __future__ import annotations
 
 import argparse
+import json
 import os
 import sys
 from collections.abc import Callable, Iterable
 from pathlib import Path
 
+from zswarm import wire
 from zswarm.doctor.multicast import check_multicast
 from zswarm.doctor.report import Check, Status, skip
 from zswarm.doctor.swarm import (
@@ -53,7 +36,7 @@ from zswarm.doctor.swarm import (
     open_session,
 )
 from zswarm.doctor.tls import check_tls
-from zswarm.net import wire, zconfig
+from zswarm.net import lifecycle, zconfig
 from zswarm.params import ParamError
 
 __all__ = [
@@ -81,7 +64,8 @@ __all__ = [
 def configure(parser: argparse.ArgumentParser) -> None:
     g = parser.add_argument_group("doctor")
     g.add_argument("--agents", type=int, metavar="N", help="the swarm should have agents 0..N-1 alive")
-    g.add_argument("--timeout", type=float, default=3.0, help="seconds to wait for the router (default 3)")
+    g.add_argument("--timeout", type=float, default=3.0,
+                   help="seconds to wait for answers: tokens, versions (default 3)")  # fmt: skip
     g.add_argument("--listen-time", type=float, default=2.0,
                    help="seconds to listen for messages that carry wall time (default 2)")  # fmt: skip
     g.add_argument("--clock-warn", type=float, default=0.1, help="warn above this clock offset (s)")
@@ -96,7 +80,9 @@ def configure(parser: argparse.ArgumentParser) -> None:
         "--openssl", action="store_true", help="read TLS files with openssl even if cryptography is there"
     )
     g.add_argument("--no-network", action="store_true", help="only the TLS checks")
-    zconfig.add_zenoh_arguments(parser)
+    g.add_argument("--format", choices=("text", "json"), default="text",
+                   help="text (default) or json: JSON Lines, one check a line")  # fmt: skip
+    zconfig.add_zenoh_arguments(parser, connect_timeout=zconfig.TOOL_CONNECT_TIMEOUT)
 
 
 def check_arguments(args: argparse.Namespace) -> None:
@@ -123,22 +109,22 @@ def diagnose(args: argparse.Namespace, emit: Callable[[Check], None]) -> list[Ch
         return done
     keys = wire.Keys(args.swarm)
     endpoints = args.connect or [zconfig.DEFAULT_ENDPOINT]
-    reach = [check_tcp(ep, args.timeout) for ep in endpoints]
-    say(reach)
-    if all(c.status is Status.FAIL for c in reach):
-        say([skip("router", "no endpoint is reachable: no Zenoh session tried")])
-        session = None
-    else:
-        session, opened = open_session(args)
-        say([opened])
+    with lifecycle.Waiting("doctor", "a router", endpoints, args.connect_timeout):
+        reach = [check_tcp(ep, args.connect_timeout) for ep in endpoints]
+        if all(c.status is Status.FAIL for c in reach):
+            session, opened = None, skip("router", "no endpoint is reachable: no Zenoh session tried")
+        else:
+            session, opened = open_session(args)
+    say([*reach, opened])
     if session is not None:
         try:
             by_swarm = alive_sources(alive_tokens(session, keys, args.timeout), args.swarm)
             say(check_alive(by_swarm, args.swarm, args.agents))
+            alive = by_swarm.get(args.swarm, [])
             replies = ask_info(session, keys, args.timeout)
-            say(check_versions(replies, by_swarm.get(args.swarm, [])))
-            heard = listen(session, keys, args.listen_time)
-            say(check_clocks(offsets_from_replies(replies) + heard, args.clock_warn))
+            say(check_versions(replies, alive, args.swarm, args.timeout))
+            heard = listen(session, keys, args.listen_time) if alive or replies else []
+            say(check_clocks(offsets_from_replies(replies) + heard, args.clock_warn, bool(alive or replies)))
         finally:
             session.close()
     if args.multicast:
@@ -152,7 +138,11 @@ def run(args: argparse.Namespace) -> int:
     check_arguments(args)
     if os.environ.get("ZENOH_RUNTIME") == "":
         os.environ.pop("ZENOH_RUNTIME")  # an empty value makes zenoh.open panic
-    checks = diagnose(args, lambda c: print(c.line(), flush=True))
+
+    def show(c: Check) -> None:
+        print(json.dumps(c.record()) if args.format == "json" else c.line(), flush=True)
+
+    checks = diagnose(args, show)
     failed = sum(c.status is Status.FAIL for c in checks)
     warned = sum(c.status is Status.WARN for c in checks)
     print(f"doctor: {failed} check(s) failed, {warned} warned", file=sys.stderr)

@@ -22,6 +22,10 @@ class Check:
     def line(self) -> str:
         return f"{self.status.value:<4} {self.name}: {self.text}"
 
+    def record(self) -> dict[str, str]:
+        """The check as JSON data (`zswarm doctor --format json`)."""
+        return {"status": self.status.value, "check": self.name, "text": self.text}
+
 
 def ok(name: str, text: str) -> Check:
     return Check(Status.OK, name, text)

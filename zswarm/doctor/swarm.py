@@ -12,9 +12,10 @@ from collections.abc import Iterable
 from dataclasses import dataclass
 from typing import Any
 
-from zswarm import __version__
+from zswarm import wire
 from zswarm.doctor.report import Check, fail, ok, skip, warn
-from zswarm.net import lifecycle, wire, zconfig
+from zswarm.net import lifecycle, zconfig
+from zswarm.version import __version__
 
 
 def endpoint_address(endpoint: str) -> tuple[str, str, int] | None:
@@ -49,12 +50,9 @@ def check_tcp(endpoint: str, timeout: float) -> Check:
 
 
 def doctor_config(args: argparse.Namespace) -> Any:
-    """A client session that gives up after `--timeout` instead of retrying forever."""
+    """A client session that gives up after `--connect-timeout` instead of retrying forever."""
     client = argparse.Namespace(**{**vars(args), "mode": "client", "listen": None})
-    conf = zconfig.zenoh_config(client)
-    conf.insert_json5("connect/timeout_ms", str(int(args.timeout * 1000)))
-    conf.insert_json5("connect/exit_on_failure", "true")
-    return conf
+    return zconfig.zenoh_config(client)
 
 
 def alive_tokens(session: Any, keys: wire.Keys, timeout: float) -> list[str]:
@@ -140,12 +138,22 @@ class Reply:
     received: float  # and when the reply came
 
 
-def check_versions(replies: list[Reply], alive: list[str]) -> list[Check]:
+def check_versions(
+    replies: list[Reply], alive: list[str], swarm: str = "", timeout: float | None = None
+) -> list[Check]:
     mine = f"zswarm {__version__}, wire {wire.VERSION}, eclipse-zenoh {lifecycle.zenoh_version()}"
     out = [ok("versions", f"this host: {mine}, Python {platform.python_version()}")]
+    on = f" on swarm {swarm!r}" if swarm else ""
+    if not replies and not alive:
+        out.append(skip("versions", f"nothing is alive{on}, so no process was asked (the alive check says "
+                                    "which swarms the router carries)"))  # fmt: skip
+        return out
     if not replies:
-        out.append(warn("versions", "no process answered the info query: this runtime's processes do not "
-                                    "publish their versions yet"))  # fmt: skip
+        within = f" within {timeout:g} s" if timeout is not None else ""
+        text = (f"{len(alive)} process(es) are alive{on} but none answered the info query{within}: a zswarm "
+                "older than the query, or the router's rules do not let this session ask (give the monitor's "
+                "--zenoh-config)")  # fmt: skip
+        out.append(warn("versions", text))
         return out
     wires = sorted({r.info.wire for r in replies})
     packages = sorted({r.info.zswarm for r in replies})
@@ -181,7 +189,9 @@ def offsets_from_replies(replies: list[Reply]) -> list[Offset]:
                    (r.received - r.asked) / 2, "info query") for r in replies]  # fmt: skip
 
 
-def check_clocks(offsets: list[Offset], warn_s: float) -> list[Check]:
+def check_clocks(offsets: list[Offset], warn_s: float, alive: bool = True) -> list[Check]:
+    if not offsets and not alive:
+        return [skip("clocks", "nothing is alive on the swarm: no clock to compare")]
     if not offsets:
         return [warn("clocks", "no message carried another host's wall time: no offset measured")]
     out = []

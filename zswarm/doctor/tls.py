@@ -1,7 +1,9 @@
 """The TLS files a deployment gives (`--ca`, `--cert`, `--key`): readable,
 parsed (with the `cryptography` package if installed, else the `openssl`
 command), valid now and not soon expiring, the key matching the certificate,
-the certificate signed by the CA, the key readable by its owner only."""
+the certificate signed by the CA, the key readable by its owner only
+(docs/deployment.md, "Doctor").
+"""
 
 from __future__ import annotations
 

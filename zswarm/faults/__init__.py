@@ -1,8 +1,9 @@
-"""Fault injection (docs/faults.md).
+"""Fault plans and fault reports: data and analysis, no processes (docs/faults.md).
 
-* `plan`: fault plans (TOML), their validation, seeded targets and the chaos stream
-* `apply`: applying a fault to the processes and links of a run
-* `netns`: network namespaces, veth links and `tc netem` for network faults
-* `control`: the endpoint through which `zswarm fault` asks a running `up`
-* `command`: `zswarm fault RUN_DIR ...`
+* `plan`: fault plans (TOML), their validation, seeded targets, the chaos
+  stream and what the simulator models of a plan
+* `report`: `zswarm report`, a run's timeline and each fault's detection and recovery
+
+Applying faults to the processes of a run is `zswarm.launch` (`inject`,
+`netns`, `control`, `fault_command`).
 """

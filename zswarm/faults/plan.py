@@ -24,7 +24,7 @@ import numpy as np
 
 from zswarm.core import rng
 from zswarm.core.membership import Outage
-from zswarm.params import ParamError
+from zswarm.params import MAX_STEPS, ParamError
 
 PROCESS_ACTIONS = ("kill", "stop", "freeze", "restart")
 NETWORK_ACTIONS = ("delay", "loss", "partition", "heal")
@@ -38,6 +38,11 @@ FRACTION_DRAW = 1001
 CHAOS_GAP = 1002
 CHAOS_ACTION = 1003
 CHAOS_SUBJECT = 1004
+
+# Bounds of a plan's times: a tick no run reaches (T is at most MAX_STEPS),
+# and seconds past a century, are mistakes, refused before anything starts.
+MAX_TICK = MAX_STEPS
+MAX_SECONDS = 3.2e9
 
 ENTRY_FIELDS = {
     "at_tick", "at_s", "action", "target", "duration_s", "restart_after_s", "ms", "jitter_ms", "pct",
@@ -351,8 +356,8 @@ def parse_entry(where: str, number: int, table: Any) -> Entry:
         raise PlanError(f"{where}, field action: must be one of {', '.join(ACTIONS)}, got {action!r}")
     if ("at_tick" in table) == ("at_s" in table):
         raise PlanError(f"{where}: needs exactly one of at_tick and at_s")
-    at_tick = _opt(where, table, "at_tick", integer=True)
-    at_s = _opt(where, table, "at_s")
+    at_tick = _opt(where, table, "at_tick", integer=True, high=MAX_TICK)
+    at_s = _opt(where, table, "at_s", high=MAX_SECONDS)
     if "target" not in table:
         if action != "heal":
             raise PlanError(f'{where}, field target: missing ("agents:<ids>", "fraction:<f>" or a service)')
@@ -378,8 +383,8 @@ def parse_entry(where: str, number: int, table: Any) -> Entry:
     return Entry(
         number=number, action=action, target=target,
         at_tick=None if at_tick is None else int(at_tick), at_s=at_s,
-        duration_s=_opt(where, table, "duration_s", low_open=True),
-        restart_after_s=_opt(where, table, "restart_after_s"),
+        duration_s=_opt(where, table, "duration_s", low_open=True, high=MAX_SECONDS),
+        restart_after_s=_opt(where, table, "restart_after_s", high=MAX_SECONDS),
         ms=_opt(where, table, "ms", low_open=True, high=MAX_DELAY_MS),
         jitter_ms=_opt(where, table, "jitter_ms", high=MAX_DELAY_MS),
         pct=_opt(where, table, "pct", low_open=True, high=100.0),
@@ -411,15 +416,15 @@ def parse_chaos(table: Any) -> Chaos:
         raise PlanError(f'{where}, field targets: "agents", "agents:<ids>" or services, got {raw!r}')
     if any(a in NETWORK_ACTIONS for a in actions) and any(t.kind == "service" for t in targets):
         raise PlanError(f"{where}, field targets: network actions shape agents' links only, not services")
-    start = _opt(where, table, "start_s")
-    until = _opt(where, table, "until_s", low_open=True)
+    start = _opt(where, table, "start_s", high=MAX_SECONDS)
+    until = _opt(where, table, "until_s", low_open=True, high=MAX_SECONDS)
     if until is not None and start is not None and until <= start:
         raise PlanError(f"{where}, field until_s: must be after start_s")
     return Chaos(
         rate_per_min=rate, actions=tuple(actions), targets=tuple(targets),
-        restart_after_s=_opt(where, table, "restart_after_s") if "restart_after_s" in table
+        restart_after_s=_opt(where, table, "restart_after_s", high=MAX_SECONDS) if "restart_after_s" in table
         else defaults.restart_after_s,
-        duration_s=_opt(where, table, "duration_s", low_open=True) or defaults.duration_s,
+        duration_s=_opt(where, table, "duration_s", low_open=True, high=MAX_SECONDS) or defaults.duration_s,
         ms=_opt(where, table, "ms", low_open=True, high=MAX_DELAY_MS) or defaults.ms,
         jitter_ms=_opt(where, table, "jitter_ms", high=MAX_DELAY_MS),
         pct=_opt(where, table, "pct", low_open=True, high=100.0) or defaults.pct,
@@ -479,6 +484,36 @@ def agent_outages(plan: FaultPlan, n_agents: int, tick_s: float, ticks: int | No
     return timed_faults(plan, n_agents, tick_s, ticks)[1]
 
 
+# Services whose fault stops the ticks (no tick opens while they are down or
+# frozen): their faults are undone after seconds, not ticks.
+CLOCK_SERVICES = ("world", "router")
+
+
+@dataclass(frozen=True, slots=True)
+class Timed:
+    """A plan's fault as a lockstep run applies it (`planned_faults`).
+
+    at: the tick it lands before (it fires once tick at - 1 has closed);
+    missed: its agents the plan has out of the arena at that tick already
+    (the simulator's view: a fault on an absent agent does nothing), left
+    untouched; back: the tick before which it is undone (a thaw, a start
+    again, the end of a delay, loss or partition): a duration counts ticks
+    of the plan, not the seconds a held tick stretches. None when nothing
+    undoes it, or when its subject is the world or the router, whose
+    durations stay in seconds: no tick opens while they are down.
+    """
+
+    at: int
+    fault: Fault
+    missed: tuple[str, ...] = ()
+    back: int | None = None
+
+
+def ticks_of(seconds: float | None, tick_s: float) -> int | None:
+    """A duration in ticks of `tick_s` seconds: at least one, rounded up (None stays None)."""
+    return None if seconds is None else max(1, math.ceil(seconds / tick_s - 1e-9))
+
+
 def timed_faults(
     plan: FaultPlan, n_agents: int, tick_s: float, ticks: int | None = None
 ) -> tuple[list[tuple[int, Fault]], list[Outage]]:
@@ -486,6 +521,17 @@ def timed_faults(
     tick it lands before, in the order they apply; and the outages they make
     (`agent_outages`). A lockstep runtime fires these very faults, so its
     membership is the simulator's."""
+    timed, outages = planned_faults(plan, n_agents, tick_s, ticks)
+    return [(x.at, x.fault) for x in timed], outages
+
+
+def planned_faults(
+    plan: FaultPlan, n_agents: int, tick_s: float, ticks: int | None = None, service_ticks: bool = True
+) -> tuple[list[Timed], list[Outage]]:
+    """`timed_faults` with what a lockstep runtime needs to apply each fault as
+    the simulator models it (`Timed`): the agents it misses, and the tick it
+    is undone at (for a hub or monitor only with `service_ticks`: when
+    `tick_s` is a tick's real length, not a stand-in)."""
     if not (math.isfinite(tick_s) and tick_s > 0):
         raise ValueError(f"tick_s={tick_s} must be > 0")
 
@@ -493,7 +539,7 @@ def timed_faults(
         return math.floor(seconds / tick_s + 1e-9)
 
     def span(seconds: float | None) -> int | None:
-        return None if seconds is None else max(1, math.ceil(seconds / tick_s - 1e-9))
+        return ticks_of(seconds, tick_s)
 
     timed: list[tuple[int, int, Entry | Fault]] = []
     for e in plan.entries:
@@ -507,7 +553,7 @@ def timed_faults(
 
     open_until: dict[int, int | None] = {}  # agent -> tick it returns (None: never)
     out: list[Outage] = []
-    faults: list[tuple[int, Fault]] = []
+    faults: list[Timed] = []
     partitioned: dict[int, int] = {}  # agent -> its index in `out` while partitioned with no end
 
     def absent(i: int, at: int) -> bool:
@@ -517,7 +563,7 @@ def timed_faults(
     for at, _, item in timed:
         alive = [i for i in range(n_agents) if not absent(i, at)]
         fault = plan.resolve(item, n_agents, alive) if isinstance(item, Entry) else item
-        faults.append((at, fault))
+        faults.append(_timed(at, fault, absent, span, service_ticks))
         if fault.action == "heal":
             for i, k in list(partitioned.items()):
                 if (fault.subjects == ("agents",) or f"agent/{i}" in fault.subjects) and out[k][1] <= at:
@@ -544,6 +590,20 @@ def timed_faults(
     return faults, sorted(out)
 
 
+def _timed(at: int, fault: Fault, absent: Any, span: Any, service_ticks: bool) -> Timed:
+    """The fault of tick `at` with the agents it misses and the tick it is undone at."""
+    missed = () if fault.action == "heal" else tuple(f"agent/{i}" for i in fault.agent_ids() if absent(i, at))
+    if fault.action in RESTARTABLE:
+        length = span(fault.restart_after_s)
+    elif fault.action in UNDONE_AFTER:
+        length = span(fault.duration_s)
+    else:  # restart (its process starts again at once), heal
+        length = None
+    in_seconds = any(s in CLOCK_SERVICES or (s in SERVICES and not service_ticks) for s in fault.subjects)
+    back = None if length is None or in_seconds else at + length
+    return Timed(at, fault, missed, back)
+
+
 def seconds_field(plan: FaultPlan, every: bool = False) -> str:
     """The first field of the plan in seconds that changes an agent's
     membership (with `every`, any time in seconds: an at_s of any entry too),
@@ -568,10 +628,20 @@ def lockstep_faults(
     """A lockstep run's faults by tick and its membership (`timed_faults`),
     or None for an empty plan, or one with a time in seconds and no tick
     length (`tick_s`, e.g. 1 / pace) to turn it into ticks."""
+    found = lockstep_plan(plan, n_agents, ticks, tick_s)
+    return None if found is None else ([(x.at, x.fault) for x in found[0]], found[1])
+
+
+def lockstep_plan(
+    plan: FaultPlan, n_agents: int, ticks: int, tick_s: float | None
+) -> tuple[list[Timed], list[Outage]] | None:
+    """`lockstep_faults` as `planned_faults` gives them."""
     if not plan.entries and plan.chaos is None:
         return None
     if tick_s is None:
         if seconds_field(plan, every=True):
             return None
-        tick_s = 1.0  # no time in seconds to convert: any length gives the same ticks
-    return timed_faults(plan, n_agents, tick_s, ticks)
+        # No agent's time in seconds to convert: any length gives the same
+        # ticks; a service's durations then stay in seconds.
+        return planned_faults(plan, n_agents, 1.0, ticks, service_ticks=False)
+    return planned_faults(plan, n_agents, tick_s, ticks)

@@ -1,45 +1,22 @@
 """`zswarm report RUN_DIR`: the timeline of a run, drawn and measured.
 
-It reads the run directory's `monitor.jsonl` (the last run in it: from its
-last `start` record, or a resumed monitor's records after it), and
-`params.toml` and `summary.json` when present, and
-
-* draws `timeline.png` (needs matplotlib: zswarm[plots]): Xi in a sliding
-  window, the alive agents and the tick duration against the tick, with
-  every fault a vertical line (a band while it lasts: freeze to thaw,
-  partition to heal), gaps in the log grey bands, untrusted ticks marks;
-* prints, per fault, the time to detect and to recover and Xi before,
-  during and after it (`--json`: the same as JSON).
-
-Definitions (docs/faults.md, "Timeline and report"), with W the window in
-ticks and xi(t) the fraction of targets covered at tick t:
-
-* windowed Xi at t: the mean of xi over the ticks logged in [t - W + 1, t];
-* the fault's tick: its event's t, or, when unknown, the first tick logged
-  at or after its wall time;
-* detected and recovered: by the rule of the fault's target (`RULES`): an
-  agent's fault when the swarm notices it (the world's `agent_leave` of
-  that agent, a `partial_tick`, or fewer agents alive) and recovered when
-  as many agents are alive as before and windowed Xi is back to Xi before
-  minus the tolerance; a runtime process's when its exit or its comeback
-  is logged, and recovered at the first live tick after it is back (the
-  world's `world_resume`, the monitor's `monitor_resume`, the hub's
-  `process_restart` then a tick with no late agent, the router's `readmit`
-  then as many agents alive as before);
-* Xi before: the mean of xi over the W ticks before the fault's tick;
-  during: from the fault's tick to recovery (excluded; to the end when
-  never recovered); after: over the W ticks from recovery.
-
-Times are in ticks and in seconds (from the records' wall times). It
-touches nothing but the files it reads and the image it writes.
+It reads the run directory's `monitor.jsonl` (its last run), and
+`params.toml` and `summary.json` when present, draws `timeline.png`
+(matplotlib: zswarm[plots]) and prints, per fault, the time to detect and to
+recover and Xi before, during and after it (`--json`). The definitions, and
+the rules of `RULES`, who may report what (`REPORTED_BY`) and the bound
+`MAX_FAULTS` are docs/faults.md, "zswarm report"; the work is linear in the
+log. It touches nothing but the files it reads and the image it writes.
 """
 
 from __future__ import annotations
 
 import argparse
 import json
+import math
 import sys
 from bisect import bisect_left
+from collections import Counter
 from collections.abc import Callable
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
@@ -50,6 +27,31 @@ from zswarm.params import Params
 WINDOW = 50  # ticks of the sliding window
 TOLERANCE = 0.05  # of Xi: recovered once windowed Xi is back within this of Xi before
 BANDS = {"fault_freeze": "fault_thaw", "fault_partition": "fault_heal"}  # a fault and its undoing
+MAX_FAULTS = 10_000  # faults measured at most (the first in the log); the rest are counted only
+# Who may report the kinds the report reads (the wire's EVENT_OWNERS says the
+# same, tests/unit/test_event_owners.py holds them equal): an event of these
+# kinds from any other source is left out. By kind, or by prefix ending in "_".
+REPORTED_BY: dict[str, frozenset[str]] = {
+    "fault_": frozenset({"up", "fault"}),
+    "process_": frozenset({"up"}),
+    "agent_join": frozenset({"world"}),
+    "agent_leave": frozenset({"world"}),
+    "world_": frozenset({"world"}),
+    "readmit": frozenset({"world"}),
+    "partial_tick": frozenset({"world"}),
+    "monitor_": frozenset({"monitor"}),
+    "service_": frozenset({"monitor"}),
+    "gap": frozenset({"monitor"}),
+    "untrusted_tick": frozenset({"monitor"}),
+}
+
+
+def reported_by(source: str, kind: str) -> bool:
+    """Whether an event of `kind` from `source` counts (`REPORTED_BY`)."""
+    owners = REPORTED_BY.get(kind)
+    if owners is None:
+        owners = next((v for k, v in REPORTED_BY.items() if k.endswith("_") and kind.startswith(k)), None)
+    return owners is None or source in owners
 
 
 class ReportError(ValueError):
@@ -67,7 +69,9 @@ def configure(parser: argparse.ArgumentParser) -> None:
     )  # fmt: skip
     parser.add_argument("--out", help="the PNG to write (default RUN_DIR/timeline.png)")
     parser.add_argument("--no-plot", action="store_true", help="the table only")
-    parser.add_argument("--json", action="store_true", help="print the measures as JSON instead of a table")
+    parser.add_argument("--format", choices=("text", "json"), default="text",
+                        help="text (a table, default) or json: one JSON Lines record")  # fmt: skip
+    parser.add_argument("--json", action="store_true", help="the same as --format json")
 
 
 @dataclass
@@ -96,13 +100,29 @@ class Timeline:
     ticks: list[Tick] = field(default_factory=list)
     events: list[Event] = field(default_factory=list)
     end: dict[str, Any] | None = None
+    refused: Counter[str] = field(default_factory=Counter)  # "source kind" of events left out
+    _live: tuple[list[float], list[int]] | None = None  # running max of live walls, and their ticks
+    _kinds: Kinds | None = None
+
+    @property
+    def kinds(self) -> Kinds:
+        if self._kinds is None:
+            self._kinds = Kinds(self.events)
+        return self._kinds
 
     def tick_at_wall(self, wall: float) -> int | None:
-        """The first tick logged live at or after `wall`."""
-        for tk in self.ticks:
-            if not tk.filled and tk.wall is not None and tk.wall >= wall:
-                return tk.t
-        return None
+        """The first tick logged live at or after `wall` (in the log's order)."""
+        if self._live is None:
+            highs: list[float] = []
+            ts: list[int] = []
+            for tk in self.ticks:
+                if not tk.filled and tk.wall is not None:
+                    highs.append(max(highs[-1], tk.wall) if highs else tk.wall)
+                    ts.append(tk.t)
+            self._live = highs, ts
+        highs, ts = self._live
+        i = bisect_left(highs, wall)  # the first whose running max reaches `wall` is the first that does
+        return ts[i] if i < len(ts) else None
 
     def event_tick(self, ev: Event) -> int | None:
         if ev.t is not None:
@@ -115,6 +135,7 @@ class FaultMeasure:
     kind: str
     subject: str
     tick: int
+    missed: bool  # every process it aimed at was down already: nothing to detect or recover
     detect_tick: int | None
     detect_ticks: int | None
     detect_s: float | None
@@ -167,8 +188,12 @@ def _take(rec: dict[str, Any], runs: list[Timeline]) -> None:
             )
         )
     else:
-        run.events.append(Event(str(event), rec.get("t"), rec.get("wall"), str(rec.get("source", "")),
-                                str(rec.get("subject", "")), dict(rec.get("detail") or {})))  # fmt: skip
+        ev = Event(str(event), rec.get("t"), rec.get("wall"), str(rec.get("source", "")),
+                   str(rec.get("subject", "")), dict(rec.get("detail") or {}))  # fmt: skip
+        if reported_by(ev.source, ev.kind):
+            run.events.append(ev)
+        else:
+            run.refused[f"{ev.source} {ev.kind}"] += 1
 
 
 class Series:
@@ -182,9 +207,36 @@ class Series:
         for tk in self.ticks:
             self.sums.append(self.sums[-1] + tk.xi)
 
+        self._trees: dict[str, FirstAtLeast] = {}
+        self._live_walls: list[float] | None = None
+
     def index(self, t: int) -> int:
         """The position of the first tick logged at or after t."""
         return bisect_left(self.ts, t)
+
+    def tree(self, what: str) -> FirstAtLeast:
+        """One of the searches over the ticks, built once: "alive", "fewer"
+        (minus alive), "live" (0, -inf filled), "whole" (minus late, -inf filled)."""
+        if what not in self._trees:
+            value: Callable[[Tick], float] = {
+                "alive": lambda tk: tk.alive, "fewer": lambda tk: -tk.alive,
+                "live": lambda tk: -math.inf if tk.filled or tk.wall is None else 0.0,
+                "whole": lambda tk: -math.inf if tk.filled or tk.wall is None else -tk.late,
+            }[what]  # fmt: skip
+            self._trees[what] = FirstAtLeast([value(tk) for tk in self.ticks])
+        return self._trees[what]
+
+    def live_from(self, wall: float) -> int:
+        """The position (by t) from which live ticks are at or after `wall`:
+        the first whose running max of live walls reaches it."""
+        if self._live_walls is None:
+            highs, high = [], -math.inf
+            for tk in self.ticks:
+                if not tk.filled and tk.wall is not None:
+                    high = max(high, tk.wall)
+                highs.append(high)
+            self._live_walls = highs
+        return bisect_left(self._live_walls, wall)
 
     def mean(self, t0: int, t1: int) -> float | None:
         """The mean xi of the ticks logged in [t0, t1)."""
@@ -205,6 +257,62 @@ class Series:
         return b.wall - a.wall
 
 
+class FirstAtLeast:
+    """The first position at or after `start` whose value is at least `x`,
+    in O(log n): a tree of maxima over the values."""
+
+    def __init__(self, values: list[float]) -> None:
+        self.n = n = max(1, len(values))
+        self.size = size = 1 << (n - 1).bit_length()
+        self.high = [-math.inf] * (2 * size)
+        self.high[size : size + len(values)] = values
+        for i in range(size - 1, 0, -1):
+            self.high[i] = max(self.high[2 * i], self.high[2 * i + 1])
+
+    def first(self, start: int, x: float) -> int | None:
+        if start >= self.n or self.high[1] < x:
+            return None
+        i, lo, hi = 1, 0, self.size  # descend, keeping the leftmost subtree that can hold it
+        return self._first(i, lo, hi, max(start, 0), x)
+
+    def _first(self, i: int, lo: int, hi: int, start: int, x: float) -> int | None:
+        if hi <= start or self.high[i] < x:
+            return None
+        if hi - lo == 1:
+            return lo
+        mid = (lo + hi) // 2
+        left = self._first(2 * i, lo, mid, start, x)
+        return left if left is not None else self._first(2 * i + 1, mid, hi, start, x)
+
+
+class Kinds:
+    """The run's events of each kind, in the log's order, with the running
+    max of their walls: where to start looking for one after a moment."""
+
+    def __init__(self, events: list[Event]) -> None:
+        self.of: dict[str, list[tuple[int, Event]]] = {}
+        for n, ev in enumerate(events):
+            self.of.setdefault(ev.kind, []).append((n, ev))
+        self.highs: dict[str, list[float] | None] = {}
+        for kind, evs in self.of.items():
+            highs: list[float] | None = []
+            high = -math.inf
+            for _, ev in evs:
+                if ev.wall is None:  # by tick then: looked for from the start
+                    highs = None
+                    break
+                high = max(high, ev.wall)
+                highs.append(high)  # type: ignore[union-attr]
+            self.highs[kind] = highs
+
+    def from_(self, kind: str, since: Moment) -> int:
+        """Where in `kind`'s list to start: no earlier one is at or after `since`."""
+        highs = self.highs.get(kind)
+        if highs is None or since.wall is None:
+            return 0
+        return bisect_left(highs, since.wall)
+
+
 @dataclass(frozen=True)
 class Rule:
     """What detected and recovered mean for a kind of target (docs/faults.md,
@@ -220,16 +328,22 @@ class Rule:
 
 RULES = {
     "agent": Rule(frozenset({"agent_leave", "partial_tick"}), True, frozenset(), "swarm"),
-    "world": Rule(frozenset({"process_exit", "world_resume"}), False,
+    "world": Rule(frozenset({"process_exit", "world_resume", "service_leave"}), False,
                   frozenset({"world_resume", "fault_thaw"}), "ticks"),
-    "monitor": Rule(frozenset({"process_exit", "monitor_resume"}), False,
+    "monitor": Rule(frozenset({"process_exit", "monitor_resume", "monitor_stall"}), False,
                     frozenset({"monitor_resume", "fault_thaw"}), "ticks"),
-    "hub": Rule(frozenset({"process_exit", "partial_tick"}), False,
+    "hub": Rule(frozenset({"process_exit", "partial_tick", "service_leave"}), False,
                 frozenset({"process_restart", "fault_thaw"}), "whole"),
-    "router": Rule(frozenset({"process_exit"}), True, frozenset({"readmit", "fault_thaw"}), "alive"),
+    "router": Rule(frozenset({"process_exit", "service_leave"}), True, frozenset({"readmit", "fault_thaw"}),
+                   "alive"),
 }  # fmt: skip
 # Kinds whose subject is the process itself: they count for that process only.
-OWN_SUBJECT = frozenset({"process_exit", "process_restart", "fault_thaw", "agent_leave"})
+OWN_SUBJECT = frozenset({"process_exit", "process_restart", "fault_thaw", "agent_leave", "service_leave",
+                         "service_join", "monitor_stall"})  # fmt: skip
+# `up` logs a restart fault after doing it: the process's exit and its restart
+# come first in the log. They are the fault's own when they come within this
+# many seconds before it, with no other fault on that process in between.
+BEFORE_S = 10.0
 
 
 def target_kind(subject: str) -> str:
@@ -237,12 +351,108 @@ def target_kind(subject: str) -> str:
     return subject if subject in RULES else "agent"
 
 
+def _ids(text: object) -> list[str]:
+    return [i.strip() for i in str(text or "").split(",") if i.strip()]
+
+
 def _subjects(ev: Event) -> frozenset[str] | None:
-    """Whom a fault is about, for OWN_SUBJECT events (None: any agent)."""
+    """Whom a fault is about, for OWN_SUBJECT events (None: any agent), but
+    those it missed (already down when it fired)."""
+    missed = frozenset(_ids(ev.detail.get("missed")))
     if ev.subject == "agents":
-        ids = [i for i in str(ev.detail.get("group", "")).split(",") if i.strip()]
-        return frozenset(f"agent/{i.strip()}" for i in ids) if ids else None
-    return frozenset({ev.subject})
+        ids = _ids(ev.detail.get("group"))
+        return frozenset(f"agent/{i}" for i in ids) - missed if ids else None
+    return frozenset({ev.subject}) - missed
+
+
+def _overlap(a: frozenset[str] | None, b: frozenset[str] | None) -> bool:
+    """Whether two faults' subjects share a process (None: any agent)."""
+    if a is None or b is None:
+        agents = lambda s: s is None or any(x.startswith("agent/") for x in s)  # noqa: E731
+        return agents(a) and agents(b)
+    return bool(a & b)
+
+
+def _is_fault(ev: Event) -> bool:
+    return ev.kind.startswith("fault_") and ev.kind not in BANDS.values()
+
+
+@dataclass(frozen=True)
+class Span:
+    """A fault in the log: its event, whom it touched, its own events logged
+    before it (a restart's exit and start), where it began, and where the
+    next fault on the same processes begins (its detection must come before)."""
+
+    event: Event
+    about: frozenset[str] | None
+    own: tuple[Event, ...]
+    begin: Moment
+    until: Moment | None
+
+
+def spans(run: Timeline, limit: int = MAX_FAULTS) -> list[Span]:
+    """The first `limit` faults of the run with a tick, with their spans
+    (`Span`), in the log's order (a fault that missed every process has an
+    empty `about`)."""
+    found: list[tuple[Event, frozenset[str] | None, tuple[Event, ...], Moment]] = []
+    later: list[tuple[frozenset[str] | None, Moment]] = []  # the faults past the limit: only where they begin
+    for j, ev in enumerate(run.events):
+        if not _is_fault(ev):
+            continue
+        about = _subjects(ev)
+        if len(found) >= limit:
+            t = run.event_tick(ev)
+            if t is not None:
+                later.append((about, Moment(t, ev.wall)))
+            continue
+        own: list[Event] = []
+        for k in range(j - 1, -1, -1):
+            before = run.events[k]
+            if _is_fault(before) and _overlap(_subjects(before), about):
+                break
+            if ev.wall is not None and before.wall is not None and ev.wall - before.wall > BEFORE_S:
+                break
+            mine = about is not None and before.subject in about
+            by = before.detail.get("by")
+            if mine and before.kind == "process_restart" and by == ev.detail.get("origin"):
+                own.append(before)
+            elif mine and before.kind == "process_exit" and before.detail.get("held") and own:
+                own.append(before)  # the exit just before that restart
+        t = run.event_tick(ev)
+        if t is None:
+            continue
+        walls = [e.wall for e in own if e.wall is not None] + ([ev.wall] if ev.wall is not None else [])
+        ticks = [tt for tt in (run.event_tick(e) for e in own) if tt is not None] + [t]
+        found.append((ev, about, tuple(reversed(own)), Moment(min(ticks), min(walls, default=None))))
+    # The next fault on the same processes: from the last backwards, the
+    # nearest later fault on each subject, on any agent (None), and on some
+    # agent or any, kept with its place in the log.
+    Seen = tuple[int, Moment]
+    nexts: list[Moment | None] = []
+    by_subject: dict[str, Seen] = {}
+    any_agent: Seen | None = None
+    agentish: Seen | None = None
+    every = [*((a, b) for _, a, _, b in found), *later]
+    for n in range(len(every) - 1, -1, -1):
+        about, begin = every[n]
+        agents = about is None or any(x.startswith("agent/") for x in about)
+        if about is None:
+            hit = agentish
+        else:
+            hits = [by_subject[x] for x in about if x in by_subject]
+            if agents and any_agent is not None:
+                hits.append(any_agent)
+            hit = min(hits, key=lambda h: h[0], default=None)
+        nexts.append(None if hit is None else hit[1])
+        if about is None:
+            any_agent = (n, begin)
+        else:
+            for x in about:
+                by_subject[x] = (n, begin)
+        if agents:
+            agentish = (n, begin)
+    nexts.reverse()
+    return [Span(ev, about, its, begin, nexts[n]) for n, (ev, about, its, begin) in enumerate(found)]
 
 
 @dataclass(frozen=True)
@@ -253,31 +463,31 @@ class Moment:
     wall: float | None
 
 
-def measure(run: Timeline, window: int = WINDOW, tolerance: float = TOLERANCE) -> list[FaultMeasure]:
-    """Detection, recovery and Xi around every fault (the module's header)."""
+def measure(run: Timeline, window: int = WINDOW, tolerance: float = TOLERANCE,
+            limit: int = MAX_FAULTS) -> list[FaultMeasure]:  # fmt: skip
+    """Detection, recovery and Xi around the first `limit` faults (the module's header)."""
     s = Series(run.ticks, window)
     out = []
-    for ev in run.events:
-        if not ev.kind.startswith("fault_") or ev.kind in BANDS.values():
-            continue
-        tf = run.event_tick(ev)
-        if tf is None:
-            continue
+    for span in spans(run, limit):
+        ev, fault = span.event, span.begin
+        tf = fault.t
         rule = RULES[target_kind(ev.subject)]
         i = s.index(tf)
         alive_before = s.ticks[i - 1].alive if i > 0 else None  # the last tick logged before the fault
         xi_before = s.mean(tf - window, tf)
-        fault = Moment(tf, ev.wall)
-        detect = _detect(run, s, ev, rule, fault, alive_before)
+        missed = span.about is not None and not span.about  # every subject was down already
+        detect = None if missed else _detect(run, s, span, rule, alive_before)
         since = detect or fault
-        if rule.recovered == "swarm":
+        if missed:
+            recover = None
+        elif rule.recovered == "swarm":
             recover = _recover(s, since.t, alive_before, xi_before, tolerance)
         else:
-            recover = _back(run, s, ev, rule, fault, alive_before)  # a quick restart may come before
+            recover = _back(run, s, span, rule, alive_before)  # a quick restart may come before
         end = s.ts[-1] + 1
         rt = None if recover is None else recover.t
         out.append(FaultMeasure(
-            kind=ev.kind, subject=ev.subject, tick=tf,
+            kind=ev.kind, subject=ev.subject, tick=tf, missed=missed,
             detect_tick=None if detect is None else detect.t,
             detect_ticks=None if detect is None else detect.t - tf,
             detect_s=None if detect is None else _seconds(s, fault, detect),
@@ -298,56 +508,81 @@ def _after(run: Timeline, ev: Event, since: Moment) -> bool:
     return t is not None and t >= since.t
 
 
-def _first_event(run: Timeline, fault: Event, kinds: frozenset[str], since: Moment) -> Event | None:
-    about = _subjects(fault)
-    for ev in run.events:
-        if ev.kind not in kinds or not _after(run, ev, since):
-            continue
-        if ev.kind in OWN_SUBJECT and about is not None and ev.subject not in about:
-            continue
-        return ev
-    return None
+def _first_event(run: Timeline, span: Span, kinds: frozenset[str], since: Moment,
+                 until: Moment | None = None) -> Event | None:  # fmt: skip
+    """The first event of `kinds` in the log from `since` (none if an event of
+    them after `until` comes first) about the fault's processes. Each kind's
+    list is looked at from where its walls reach `since`."""
+    about = span.about
+    index = run.kinds
+    first: tuple[int, Event | None] | None = None  # the first accepted, or the first past `until` (None)
+    for kind in kinds:
+        evs = index.of.get(kind, [])
+        for n, ev in evs[index.from_(kind, since) :]:
+            if first is not None and n > first[0]:
+                break  # one of another kind comes first in the log
+            if not _after(run, ev, since):
+                continue
+            if until is not None and _after(run, ev, until):
+                first = (n, None)
+                break
+            if ev.kind in OWN_SUBJECT and about is not None and ev.subject not in about:
+                continue
+            first = (n, ev)
+            break
+    return None if first is None else first[1]
 
 
-def _detect(run: Timeline, s: Series, fault: Event, rule: Rule, at: Moment,
-            alive_before: int | None) -> Moment | None:  # fmt: skip
+def _detect(run: Timeline, s: Series, span: Span, rule: Rule, alive_before: int | None) -> Moment | None:
+    at, until = span.begin, span.until
     found = []
-    ev = _first_event(run, fault, rule.noticed, at)
+    ev = _first_event(run, span, rule.noticed, at, until)
     if ev is not None:
         t = run.event_tick(ev)
         found.append(Moment(max(t if t is not None else at.t, at.t), ev.wall))
     if rule.alive_drop and alive_before is not None:
-        for tk in s.ticks[s.index(at.t) :]:
-            if tk.alive < alive_before:
-                found.append(Moment(tk.t, None if tk.filled else tk.wall))
-                break
+        j = s.tree("fewer").first(s.index(at.t), -(alive_before - 1))  # alive <= alive_before - 1
+        if j is not None and (until is None or s.ticks[j].t < until.t):
+            tk = s.ticks[j]
+            found.append(Moment(tk.t, None if tk.filled else tk.wall))
     return min(found, key=lambda m: m.t, default=None)
 
 
 def _recover(s: Series, since: int, alive_before: int | None, xi_before: float | None,
              tolerance: float) -> Moment | None:  # fmt: skip
-    for tk in s.ticks[s.index(since) :]:
-        if alive_before is not None and tk.alive < alive_before:
-            continue
+    j: int | None = s.index(since)
+    while j is not None and j < len(s.ticks):
+        if alive_before is not None:  # the next tick with as many alive
+            j = s.tree("alive").first(j, alive_before)
+            if j is None:
+                return None
+        tk = s.ticks[j]
         w = s.windowed(tk.t)
         if xi_before is None or (w is not None and w >= xi_before - tolerance):
             return Moment(tk.t, None if tk.filled else tk.wall)
+        j += 1
     return None
 
 
-def _back(run: Timeline, s: Series, fault: Event, rule: Rule, since: Moment,
-          alive_before: int | None) -> Moment | None:  # fmt: skip
+def _back(run: Timeline, s: Series, span: Span, rule: Rule, alive_before: int | None) -> Moment | None:
     """A runtime process's recovery: the first live tick after its comeback
     that meets the rule (no agent late, or as many alive as before)."""
-    ev = _first_event(run, fault, rule.back, since)
+    ev = _first_event(run, span, rule.back, span.begin)
     if ev is None or ev.wall is None:
         return None
-    for tk in s.ticks:
+    j: int | None = s.live_from(ev.wall)  # live ticks' walls grow with t (the monitor's clock)
+    while j is not None and j < len(s.ticks):
+        if rule.recovered == "whole":
+            j = s.tree("whole").first(j, 0.0)  # live, no agent late
+        elif rule.recovered == "alive" and alive_before is not None:
+            j = s.tree("alive").first(j, alive_before)
+        else:
+            j = s.tree("live").first(j, 0.0)
+        if j is None:
+            return None
+        tk = s.ticks[j]
         if tk.filled or tk.wall is None or tk.wall < ev.wall:
-            continue
-        if rule.recovered == "whole" and tk.late:
-            continue
-        if rule.recovered == "alive" and alive_before is not None and tk.alive < alive_before:
+            j += 1
             continue
         return Moment(tk.t, tk.wall)
     return None
@@ -382,6 +617,8 @@ def table(faults: list[FaultMeasure]) -> str:
     for f in faults:
         detect = f"{_num(f.detect_ticks, 'd')} t / {_num(f.detect_s, '.2f')} s"
         recover = f"{_num(f.recover_ticks, 'd')} t / {_num(f.recover_s, '.2f')} s"
+        if f.missed:
+            detect = recover = "missed"
         rows.append(
             f"{f.kind:<16} {f.subject:<12} {f.tick:>7} {detect:>14} {recover:>14} "
             f"{_num(f.xi_before, '.3f'):>9} {_num(f.xi_during, '.3f'):>7} {_num(f.xi_after, '.3f'):>7}"
@@ -407,28 +644,43 @@ def draw(run: Timeline, faults: list[FaultMeasure], window: int, path: Path, tit
     ax_dur.plot(s.ts, [tk.duration_ms for tk in s.ticks], lw=0.8)
     ax_dur.set_ylabel("tick (ms)")
     ax_dur.set_xlabel("tick")
+    # Every mark in one call a kind (a log of many events draws in the same time).
+    undo_at: dict[tuple[str, str], list[int]] = {}
+    for u in run.events:
+        tu = run.event_tick(u) if u.kind in BANDS.values() else None
+        if tu is not None:
+            undo_at.setdefault((u.kind, u.subject), []).append(tu)
+    for ticks in undo_at.values():
+        ticks.sort()
+    restarts: list[int] = []
+    crosses: list[int] = []
     for ev in run.events:
         t = run.event_tick(ev)
         if t is None:
             continue
         if ev.kind in BANDS:
-            undo = next((run.event_tick(u) for u in run.events if u.kind == BANDS[ev.kind]
-                         and u.subject == ev.subject and (run.event_tick(u) or -1) >= t), None)  # fmt: skip
+            after = undo_at.get((BANDS[ev.kind], ev.subject), [])
+            k = bisect_left(after, t)
+            undo = after[k] if k < len(after) else s.ts[-1]
             for ax in axes:
-                ax.axvspan(t, undo if undo is not None else s.ts[-1], color="tab:red", alpha=0.12, lw=0)
-        if ev.kind.startswith("fault_") and ev.kind not in BANDS.values():
-            for ax in axes:
-                ax.axvline(t, color="tab:red", lw=0.8, ls="--")
-            ax_xi.annotate(f"{ev.kind[6:]} {ev.subject}", (t, 1.0), rotation=90, fontsize=7, va="top",
-                           ha="right", color="tab:red")  # fmt: skip
+                ax.axvspan(t, undo, color="tab:red", alpha=0.12, lw=0)
         elif ev.kind == "gap" and ev.detail.get("filled") is False:
             for ax in axes:
                 ax.axvspan(int(ev.detail["from"]), int(ev.detail["to"]) + 1, color="grey", alpha=0.3, lw=0)
         elif ev.kind == "untrusted_tick":
-            ax_xi.plot([t], [0.0], "x", color="black", ms=4)
+            crosses.append(t)
         elif ev.kind in ("process_restart", "world_resume", "monitor_resume", "readmit"):
-            for ax in axes:
-                ax.axvline(t, color="tab:green", lw=0.6, ls=":")
+            restarts.append(t)
+    if crosses:
+        ax_xi.plot(crosses, [0.0] * len(crosses), "x", color="black", ms=4)
+    for ax in axes:
+        ax.vlines([f.tick for f in faults], 0, 1, transform=ax.get_xaxis_transform(), color="tab:red",
+                  lw=0.8, ls="--")  # fmt: skip
+        if restarts:
+            ax.vlines(restarts, 0, 1, transform=ax.get_xaxis_transform(), color="tab:green", lw=0.6, ls=":")
+    for f in faults[:50]:  # named while they can be read
+        ax_xi.annotate(f"{f.kind[6:]} {f.subject}", (f.tick, 1.0), rotation=90, fontsize=7, va="top",
+                       ha="right", color="tab:red")  # fmt: skip
     for ax in axes:
         ax.grid(alpha=0.3)
     ax_xi.legend(loc="lower left", fontsize=8)
@@ -455,6 +707,8 @@ def build(run_dir: Path, window: int, tolerance: float, figure: Path | None) -> 
         "ticks": len(timeline.ticks), "first": timeline.ticks[0].t, "last": timeline.ticks[-1].t,
         "ended": timeline.end is not None, "gaps": gaps(timeline), "untrusted": untrusted(timeline),
         "faults": [asdict(f) for f in faults], "window": window, "tolerance": tolerance,
+        "unmeasured": sum(map(_is_fault, timeline.events)) - len(faults),
+        "refused_events": dict(timeline.refused),
         **({"summary": summary} if summary is not None else {}),
     }  # fmt: skip
     if figure is not None:
@@ -463,9 +717,12 @@ def build(run_dir: Path, window: int, tolerance: float, figure: Path | None) -> 
             result["figure"] = str(figure)
         except ImportError:
             result["no_figure"] = "matplotlib is not installed, no figure drawn (pip install zswarm[plots])"
-    resumes = [ev for ev in timeline.events if ev.kind == "world_resume" and ev.detail.get("exact") is False]
-    result["may_differ"] = [{"from": ev.detail.get("may_differ_from"), "why": ev.detail.get("why")}
-                            for ev in resumes]  # fmt: skip
+    # Every Event that says the run may no longer be the simulator's (a world
+    # resumed late, a router's readmit without everyone, a decision at a
+    # freeze timeout, an agent gone mid-tick, a hold that timed out).
+    departed = [ev for ev in timeline.events if ev.detail.get("exact") is False]
+    result["may_differ"] = [{"from": ev.detail.get("may_differ_from"), "why": ev.detail.get("why"),
+                             "kind": ev.kind, "source": ev.source} for ev in departed]  # fmt: skip
     unfilled = [g for g in result["gaps"] if g.get("filled") is False]
     missing = sum(int(g["to"]) - int(g["from"]) + 1 for g in unfilled)
     lines = [title,
@@ -474,10 +731,18 @@ def build(run_dir: Path, window: int, tolerance: float, figure: Path | None) -> 
              f"{missing} missing in {len(unfilled)} gap(s); "
              f"{len(result['untrusted'])} untrusted tick(s) recorded",
              table(faults) if faults else "no fault in the log"]  # fmt: skip
-    for m in result["may_differ"]:  # a lockstep world down past the agents' wait
-        lines.append(
-            f"the world resumed: the run may differ from the simulator from tick {m['from']}: {m['why']}"
-        )
+    if result["unmeasured"]:
+        lines.append(f"{result['unmeasured']} more fault(s) not measured: the report measures the first "
+                     f"{MAX_FAULTS}")  # fmt: skip
+    refused = sum(timeline.refused.values())
+    if refused:
+        top = ", ".join(f"{k} ({n})" for k, n in timeline.refused.most_common(3))
+        lines.append(f"{refused} event(s) left out, from a source that may not report their kind: {top}")
+    for m in result["may_differ"][:20]:
+        said = f"{m['kind']} ({m['source']})"
+        lines.append(f"{said}: the run may differ from the simulator from tick {m['from']}: {m['why']}")
+    if len(result["may_differ"]) > 20:
+        lines.append(f"... and {len(result['may_differ']) - 20} more such event(s) (--json lists them)")
     if "figure" in result:
         lines.append(f"figure: {result['figure']}")
     return result, "\n".join(lines)
@@ -490,6 +755,10 @@ def run(args: argparse.Namespace) -> int:
             f"zswarm report: error: --window {args.window} is not a positive number of ticks", file=sys.stderr
         )
         return 2
+    if not 0.0 <= args.tolerance <= 1.0:  # NaN too: a fraction of Xi
+        print(f"zswarm report: error: --tolerance {args.tolerance} is not a fraction of Xi in [0, 1]",
+              file=sys.stderr)  # fmt: skip
+        return 2
     figure = None if args.no_plot else Path(args.out) if args.out else run_dir / "timeline.png"
     try:
         result, text = build(run_dir, args.window, args.tolerance, figure)
@@ -498,7 +767,7 @@ def run(args: argparse.Namespace) -> int:
         return 1
     if "no_figure" in result:
         print(f"zswarm report: {result['no_figure']}", file=sys.stderr)
-    print(json.dumps(result, indent=1) if args.json else text)
+    print(json.dumps(result, separators=(",", ":")) if args.json or args.format == "json" else text)
     return 0
 
 
@@ -538,3 +807,7 @@ def _json_file(path: Path) -> Any:
         return json.loads(path.read_text())
     except ValueError:
         return None
+
+
+if __name__ == "__main__":  # `zswarm up`'s end-of-run report, run apart so that up bounds it in time
+    after_up(Path(sys.argv[1]), sys.argv[2], lambda text: print(f"zswarm up: {text}", flush=True))

@@ -11,19 +11,19 @@ refused here too, with the same reason.
 
 from __future__ import annotations
 
-import dataclasses
 import json
 import math
 from typing import Any
 
 import msgpack
 
-from zswarm.net import wire
+from zswarm import wire
 from zswarm.params import Params
+from zswarm.wire import schema
 
 # The message each kind of key carries (its last segment; obs keys end in the agent's id).
 LEAVES = {"state": "State", "cmd": "Cmd", "stats": "Stats", "obs": "Obs", "roster": "Roster",
-          "tick": "Tick", "states": "Bundle", "event": "Event"}  # fmt: skip
+          "tick": "Tick", "states": "Bundle", "event": "Event", "pose": "Pose"}  # fmt: skip
 
 _ANY = 2**31  # an id bound no swarm reaches
 
@@ -74,6 +74,8 @@ class Decoder:
             return wire.decode_state(raw, self.keys.agent_id(key, "state"), arena, n)
         if kind == "Cmd":
             return wire.decode_cmd(raw, self.keys.agent_id(key, "cmd"), n)
+        if kind == "Pose":
+            return wire.decode_pose(raw, self.keys.agent_id(key, "pose"), arena, n)
         if kind == "Obs":
             return wire.decode_obs(raw, self.keys.obs_id(key), arena, n, p.n_targets if p else _ANY)
         if kind == "Stats":
@@ -86,19 +88,25 @@ class Decoder:
             return wire.decode_event(raw, self.keys.event_source(key))
         raise wire.WireError("key", f"{key!r} carries no message of the swarm's grammar")
 
-    def line(self, key: str, raw: bytes) -> str:
-        """One line: the key, the message's name and its fields as JSON (or why it was refused)."""
+    def record(self, key: str, raw: bytes) -> dict[str, Any]:
+        """The message as JSON data: ``{"key", "message", "data"}``, data its
+        fields by name as the wire's schema names them (`zswarm.wire.schema`,
+        docs/wire.schema.json: what `topic pub` takes), or ``{"key",
+        "message", "refused": {"reason", "why"}, "bytes"}`` when the
+        swarm's decoder refuses it."""
+        name = message_name(key)
         try:
-            msg = self.decode(key, raw)
+            self.decode(key, raw)
+            _, data = schema.to_object(raw, name)
         except wire.WireError as err:
-            return f"{key} refused {json.dumps({'reason': err.reason, 'why': str(err), 'bytes': len(raw)})}"
-        fields = {f.name: getattr(msg, f.name) for f in dataclasses.fields(msg)}
-        # Attestations are bytes: shown as hex, so every message is one line of JSON.
-        text = json.dumps(fields, separators=(",", ":"), default=_hex)
-        return f"{key} {type(msg).__name__} {text}"
+            return {"key": key, "message": name, "refused": {"reason": err.reason, "why": str(err)},
+                    "bytes": len(raw)}  # fmt: skip
+        return {"key": key, "message": name, "data": data}
 
-
-def _hex(value: object) -> str:
-    if isinstance(value, bytes):
-        return value.hex()
-    raise TypeError(f"{type(value).__name__} is not JSON serializable")
+    def line(self, key: str, raw: bytes) -> str:
+        """One line: the key, the message's name and its fields as JSON (or
+        `refused` and why), the fields as `record` names them."""
+        got = self.record(key, raw)
+        if "refused" in got:
+            return f"{key} refused {json.dumps({**got['refused'], 'bytes': got['bytes']})}"
+        return f"{key} {got['message']} {json.dumps(got['data'], separators=(',', ':'))}"

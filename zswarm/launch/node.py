@@ -1,12 +1,12 @@
 """A process started with ``--plan FILE``: its flags filled in from the plan.
 
-This module owns how a plan reaches one process: each of `zswarm agent`,
-`world`, `monitor`, `hub` and `router` calls `with_plan` first, which finds
+This module owns how a plan reaches one process: for each of `zswarm agent`,
+`world`, `monitor`, `hub` and `router`, `zswarm.cli` calls `with_plan` first, which finds
 the process in the plan (the agent by its `--id`) and takes from it every
-flag the command line left at its default (swarm, mode, endpoints, lease,
-parameters, the entry's flags); a flag given on the command line wins. It
-also checks, before anything starts, that every process's command line in a
-plan is one its command accepts (`check_flags`).
+flag the command line left at its default; a flag given on the command line
+wins. It also checks, before anything starts, that every process's command
+line in a plan is one its command accepts (`check_flags`).
+docs/deployment.md, "Launch files".
 """
 
 from __future__ import annotations
@@ -24,6 +24,16 @@ if TYPE_CHECKING:
 
 Configure = Callable[[argparse.ArgumentParser], None]
 
+# The processes a plan starts, by kind: the module of each one's command
+# (`configure(parser)` and `run(args)`); `zswarm.cli` registers them too.
+PROCESS_COMMANDS = {
+    "agent": "zswarm.net.agent_node",
+    "world": "zswarm.net.world_node",
+    "monitor": "zswarm.net.monitor_node",
+    "hub": "zswarm.net.hub_node",
+    "router": "zswarm.net.router",
+}
+
 
 class _Refusing(argparse.ArgumentParser):
     """A parser whose errors are raised, not printed and exited on."""
@@ -35,9 +45,7 @@ class _Refusing(argparse.ArgumentParser):
 
 
 def configure_of(kind: str) -> Configure:
-    from zswarm.cli import COMMANDS
-
-    module: Any = importlib.import_module(COMMANDS[kind][0].partition(":")[0])
+    module: Any = importlib.import_module(PROCESS_COMMANDS[kind])
     configure: Configure = module.configure
     return configure
 

@@ -1,31 +1,14 @@
-"""Launch files: a whole deployment in one TOML file (docs/deployment.md, "Launch files").
+"""Launch plans: every process of a swarm, where it runs and its command line
+(docs/deployment.md, "Launch files").
 
-This module owns the plan's format, its validation (a bad plan is refused
-before anything starts, with a message naming the entry and the field), and
-what each process of the plan is started with: its command line (`argv`),
-from which its host, Zenoh mode, endpoints, swarm, lease, parameters and
-flags follow. It opens no process and touches no network.
-
-Endpoints. In routed mode every process is a client of the router, which
-listens on `[router] listen` (default ``tcp/<its host's address>:<port>``)
-and is reached at ``tcp/<its host's address>:<port>``. In peer mode there is
-no router to go through: every process listens on an endpoint of its own,
-``tcp/<its host's address>:<[peer] port + slot>`` (the world's slot is 0, the
-monitor's 1, the hub's 2, agent i's 3 + i), and connects to every other
-process's, so that the swarm is a full mesh and no node is a single point of
-failure; a `[router]` may be added for outside tools, and losing it stops
-nothing. With ``scouting = "multicast"`` the peers find each other on the
-named interface instead of the listed endpoints.
-
-Security (``secure = true``, routed plans only): as `zswarm up --secure`,
-every process logs in with its own certificate and password, the router
-enforces the access-control rules of `zswarm acl`, the world attests every
-sighting and agents adopt only attested ones. The files live in
-``secure_dir`` (default ``<plan name>.secure`` next to the plan):
-`zswarm up --plan` on the router's host makes them when the folder does not
-exist, for every host address of the plan; a robot needs its own
-``agent<i>.json5``, ``agent<i>.pem``, ``agent<i>.key``, ``ca.pem`` and
-``world-sign.pub`` at the same path. Endpoints are then ``tls/`` ones.
+This module owns the plan (`Plan`, `Process`), read from a launch file (its
+TOML format and validation: a bad plan is refused before anything starts,
+with a message naming the entry and the field) or made from `zswarm up`'s
+flags (`zswarm.launch.from_flags`), and each process's command line
+(`argv`), from which its host, Zenoh mode, endpoints, swarm, lease,
+parameters and flags follow. It opens no process and touches no network;
+`zswarm.launch.start` runs a plan. Endpoints and security: docs/deployment.md,
+"Peer mode" and "Security in a launch file".
 """
 
 from __future__ import annotations
@@ -34,14 +17,21 @@ import socket
 import tomllib
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
-from zswarm.net import wire, zconfig
+from zswarm import wire
+from zswarm.net import zconfig
 from zswarm.params import ParamError, Params, read_text_file
+
+if TYPE_CHECKING:
+    from zswarm.launch.netns import Namespaces
 
 MODES = ("routed", "peer")
 SCOUTING = ("listed", "multicast")
 SERVICES = ("world", "monitor", "hub")
+# The kinds that log in with credentials of their own when secure (the
+# dashboard and the recorder of `zswarm up` as read-only users).
+USERS = ("router", *SERVICES, "agent", "dash", "record")
 TOP_FIELDS = {
     "swarm", "mode", "lease_ms", "params", "host", "router", "peer", "process", "agents",
     "secure", "secure_dir",
@@ -72,17 +62,22 @@ class Host:
     address: str
 
 
+LOCAL = Host("localhost", "127.0.0.1")  # this machine, in a plan made by a command (`zswarm up`'s flags)
+
+
 @dataclass(frozen=True)
 class Process:
     """One process of the plan: what it is, where it runs, its own flags."""
 
-    name: str  # "router", "world", "monitor", "hub", "agent3"
-    kind: str  # the zswarm command: router, world, monitor, hub, agent
+    name: str  # "router", "world", "monitor", "hub", "agent3"; under `zswarm up` also "dash", "record"
+    kind: str  # the zswarm command: router, world, monitor, hub, agent (dash, record)
     host: str
     flags: tuple[str, ...] = ()
     agent_id: int | None = None
     listen: tuple[str, ...] = ()  # its own endpoints (the router's; a peer's)
     entry: str = ""  # where the plan names it, for messages
+    connect: str | None = None  # where it reaches the router, if not where the others do
+    prefix: tuple[str, ...] = ()  # what it runs under: ("ip", "netns", "exec", NS) in a namespace
 
 
 @dataclass
@@ -99,6 +94,13 @@ class Plan:
     scouting: str = "listed"
     interface: str | None = None
     secure_dir: Path | None = None  # with `secure = true`: the certificates, credentials and keys
+    # Made by `zswarm up` from its flags only (a launch file has no field for them):
+    connect: str | None = None  # where clients reach the router, said outright (`up --connect`, `--listen`)
+    secure_fresh: bool = False  # the secure files are made anew at every start (`up --secure`)
+    namespaces: Namespaces | None = None  # agents in network namespaces of their own, made at the start
+    files: tuple[tuple[Path, str], ...] = ()  # files written before anything starts (the membership)
+    path: Path | None = None  # the launch file read, copied into the run directory
+    warning: str | None = None  # said at every start: an open swarm reachable beyond this machine
 
     @property
     def proto(self) -> str:
@@ -110,10 +112,12 @@ class Plan:
         d = self.secure_dir
         if d is None:
             return []
+        if proc.kind not in USERS:
+            return []
         out = ["--zenoh-config", str(d / f"{proc.name}.json5")]
         if proc.kind == "world":
             out += ["--sign-key", str(d / "world-sign.key")]
-        elif proc.kind == "agent":
+        elif proc.kind in ("agent", "monitor"):  # adopt only attested sightings; log only signed ticks
             out += ["--world-key", str(d / "world-sign.pub")]
         return out
 
@@ -128,6 +132,8 @@ class Plan:
 
     def router_endpoint(self) -> str | None:
         """Where clients reach the router (its host's address, its port)."""
+        if self.connect is not None:
+            return self.connect
         r = self.router()
         if r is None:
             return None
@@ -146,8 +152,9 @@ class Plan:
                 out += ["--listen", ep]
             return out
         if self.mode == "routed":
-            assert router is not None
-            return [*out, "--mode", "client", "--connect", router]
+            where = proc.connect or router
+            assert where is not None
+            return [*out, "--mode", "client", "--connect", where]
         out += ["--mode", "peer"]
         for ep in proc.listen:
             out += ["--listen", ep]
@@ -319,16 +326,46 @@ def _read_params(data: dict[str, Any], base: Path, source: str) -> tuple[Params,
     try:
         if isinstance(raw, str):
             path = (base / raw).resolve()
-            return Params.from_toml(path), path, {}
+            params = Params.from_toml(path)
+            params.require_sync("a launch file")
+            return params, path, {}
         if isinstance(raw, dict):
-            return Params.from_dict(dict(raw), source=f"{source} [params]"), None, dict(raw)
+            params = Params.from_dict(dict(raw), source=f"{source} [params]")
+            params.require_sync("a launch file")
+            return params, None, dict(raw)
     except ParamError as exc:
         raise LaunchError(f"{source}: field params: {exc}") from None
     raise LaunchError(f"{source}: field params: a [params] table or the name of a TOML file, got {raw!r}")
 
 
+LOOPBACK_HOSTS = ("localhost", "::1", "[::1]")
+
+
+def is_loopback(address: str) -> bool:
+    """Whether an address (or an endpoint's host part) is this machine's loopback."""
+    return address.startswith("127.") or address in LOOPBACK_HOSTS
+
+
+def endpoint_host(endpoint: str) -> str:
+    """The host part of an endpoint such as tcp/10.0.0.5:7447 or tls/[::1]:7447."""
+    return endpoint.split("/", 1)[-1].split("?")[0].rsplit(":", 1)[0]
+
+
+def _beyond_loopback(data: dict[str, Any], hosts: dict[str, Host]) -> str | None:
+    """Why a plan's swarm is reachable beyond this machine, or None."""
+    if len(hosts) > 1:
+        return f"it has {len(hosts)} hosts"
+    far = [h.address for h in hosts.values() if not is_loopback(h.address)]
+    router = data.get("router")
+    listen = router.get("listen", []) if isinstance(router, dict) else []
+    listen = [listen] if isinstance(listen, str) else listen if isinstance(listen, list) else []
+    far += [endpoint_host(ep) for ep in listen if isinstance(ep, str) and not is_loopback(endpoint_host(ep))]
+    return f"it is reached at {far[0]}" if far else None
+
+
 def parse(data: dict[str, Any], source: str, base: Path) -> Plan:
     """A plan from its TOML data; LaunchError naming the entry and field if it cannot run."""
+    raw_data = data
     extra = sorted(set(data) - TOP_FIELDS)
     if extra:
         raise LaunchError(
@@ -348,6 +385,19 @@ def parse(data: dict[str, Any], source: str, base: Path) -> Plan:
     params, params_file, table = _read_params(data, base, source)
     hosts = _read_hosts(data.get("host"), source)
     plan = Plan(source, swarm, mode, lease, params, params_file, table, hosts)
+    beyond = _beyond_loopback(data, hosts)
+    if beyond is not None and "secure" not in data:
+        # Secure by default beyond this machine: an open swarm can be steered
+        # by anyone who reaches its router (docs/deployment.md, Security).
+        if mode != "routed":
+            raise LaunchError(f"{source}: {beyond}, so it is secure unless it says secure = false, and a "
+                              'secure plan needs mode = "routed": add secure = false to run it open to the '
+                              "network, or use a router")  # fmt: skip
+        data = {**data, "secure": True}
+    if beyond is not None and data.get("secure") is False:
+        plan.warning = (f"warning: {source} runs an open swarm ({beyond}, secure = false): anyone who "
+                        "reaches it can steer, stall or impersonate any process (docs/deployment.md, "
+                        "Security)")  # fmt: skip
     if _need(data.get("secure", False), bool, source, "secure", "true or false"):
         if mode != "routed":
             raise LaunchError(f'{source}: field secure: needs mode = "routed" (the router enforces the '
@@ -387,7 +437,9 @@ def parse(data: dict[str, Any], source: str, base: Path) -> Plan:
             else (f"{plan.proto}/{hosts[host].address}:{port}",)
         )
         if plan.secure_dir is not None and not all(ep.startswith("tls/") for ep in listen):
-            raise LaunchError(f"{where}, field listen: a secure plan's router listens on tls/ endpoints")
+            also = "" if "secure" in raw_data else " (secure by default: its swarm reaches other machines)"
+            raise LaunchError(f"{where}, field listen: a secure plan's router listens on tls/ endpoints"
+                              f"{also}; or say secure = false")  # fmt: skip
         if "listen" in t and "port" in t and _port_of(listen[0]) != port:
             raise LaunchError(f"{where}, field port: {port} is not the port of listen {listen[0]!r}")
         plan.processes.append(Process("router", "router", host, _flags(t, where), listen=listen, entry=where))
@@ -396,11 +448,11 @@ def parse(data: dict[str, Any], source: str, base: Path) -> Plan:
 
     slots = {"world": 0, "monitor": 1, "hub": 2}
     taken: dict[str, str] = {}
-    for n, table in enumerate(
+    for n, process_table in enumerate(
         data.get("process", []) if isinstance(data.get("process", []), list) else [None], 1
     ):
         where = f"{source}: [[process]] number {n}"
-        t = _fields(table, PROCESS_FIELDS, where)
+        t = _fields(process_table, PROCESS_FIELDS, where)
         kind = t.get("kind")
         if kind not in SERVICES:
             raise LaunchError(f"{where}, field kind: must be one of {', '.join(SERVICES)}, got {kind!r}"
@@ -489,4 +541,6 @@ def load(path: str | Path) -> Plan:
         data = tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
         raise LaunchError(f"--plan {path}: not valid TOML: {exc}") from None
-    return parse(data, str(path), Path(path).resolve().parent)
+    plan = parse(data, str(path), Path(path).resolve().parent)
+    plan.path = Path(path)
+    return plan

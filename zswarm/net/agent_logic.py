@@ -2,75 +2,51 @@
 
 This module owns when an agent acts, around its half of the step
 (`agent_step.AgentStep`): on the world's Obs(t) it runs its own sighting and
-publishes State(t); it gathers the others' states, decides and publishes
-Cmd(t). It reads no clock and touches no network (`agent_node` wires it).
-
-Where the others' states come from:
-* directly (default): every agent's State, N - 1 messages a tick;
-* with a hub (`use_hub`): the hub's one Bundle a tick, while a hub is
-  alive. While none is (before it starts, after it dies) the agent reads
-  directly, so losing the hub slows the swarm down but does not blind it.
-  Which one the agent wants is `reads_directly()`; the driver subscribes to
-  the states accordingly and says so with `reading_directly()`. A new
-  agent gives the hub's token `hub_grace` seconds (or until its first Obs)
-  to arrive before it reads directly: at start-up the token comes a moment
-  after the agent subscribes, and subscribing to every state meanwhile,
-  only to undo it, costs the router N^2 declarations when N agents start.
-Either way the agent picks its k nearest itself, from the same states.
-
-Gathering, per tick t:
-* lockstep Obs: wait for State(t) of every roster agent not known to have
-  left (liveliness), or for Bundle(t), until `Obs.wait` seconds after the
-  Obs came; decide on the states of tick t only (the synchronous snapshot
-  of the simulator);
-* real-time Obs: decide at once, on the newest state of each roster agent
-  not known to have left that is already here (normally of tick t - 1, at
-  most STALE_TICKS old). Waiting for the tick's states would put a second
-  round trip (agent -> hub -> agent) on every command's path, and that
-  round trip's latency tail is what makes ticks late on a loaded machine.
-  States and bundles that come between Obs are only kept, newest first.
-If Obs(t+1) arrives before the decision for t, the decision for t is skipped
-(the world has moved on) and the agent acts on t+1.
-
-The same Obs(t) again (not joined) comes from a world that resumed from its
-checkpoint, or readmits agents after the router came back: the agent sends
-its State(t) again, and its Cmd(t) if it has decided, so that the world and
-the other agents get what they may have missed and the run goes on as if
-nothing had stopped.
-
-Hardware mode (`pilot`, docs/hardware.md): the agent drives its own body
-and the world moves only the targets. The agent takes part in tick t with
-its body's pose, not the Obs's; its decision goes to the body, and instead
-of a Cmd it publishes a Pose. `zswarm.body.pilot.Pilot` does all of that,
-and the safety stops.
+publishes State(t); it gathers the others' states (directly, or the hub's
+Bundle while a hub is alive: `reads_directly()`), decides and publishes
+Cmd(t); given an Obs again, it sends again what it sent. In hardware mode
+`zswarm.net.pilot.Pilot` drives its body, and it publishes Poses instead.
+It reads no clock and touches no network (`agent_node` wires it).
+docs/runtime.md, "Membership and clocks" and "The hub"; docs/faults.md,
+"What is exact in lockstep"; docs/hardware.md, "One tick in hardware mode".
 """
 
 from __future__ import annotations
 
 import math
+from dataclasses import replace
 from typing import TYPE_CHECKING
 
-from zswarm.net import wire
+from zswarm import wire
 from zswarm.net.agent_step import AgentStep, CandidateRows
 from zswarm.net.counters import CounterReport
-from zswarm.net.gather import FUTURE_TICKS, STALE_TICKS, StateStore
+from zswarm.net.gather import FUTURE_TICKS, STALE_TICKS, StateStore, overslept
+from zswarm.net.quarantine import Refusals
 from zswarm.net.transport import LOG, Note, Out
 from zswarm.params import Params
 from zswarm.security.attest import AttestedDecision, Proofs, Verifier
 from zswarm.security.plausible import Plausibility
 
 if TYPE_CHECKING:  # a body's pilot is handed in: an agent without one never loads it
-    from zswarm.body.pilot import Pilot
+    from zswarm.net.pilot import Pilot
 
 NOTHING: list[Out] = []  # returned, never changed: most messages cause no output
+# Obs of this many consecutive ticks, all before the agent's own, make it
+# follow them: the tick it is at came from a forged Obs far ahead.
+BEHIND_TICKS = 3
 
 
 class AgentLogic:
     def __init__(self, agent_id: int, params: Params, keys: wire.Keys, now: float, *,
                  use_hub: bool = False, stats_period: float = 1.0, pilot: Pilot | None = None,
                  verifier: Verifier | None = None, plausible: bool = True,
-                 hub_grace: float = 0.0) -> None:  # fmt: skip
+                 hub_grace: float = 0.0, wall_offset: float = 0.0,
+                 authenticated: bool = False) -> None:  # fmt: skip
+        """`authenticated`: every process logs in and the router's access
+        control binds agent i's keys to agent i (quarantine.Refusals)."""
         self.id = agent_id
+        self.wall_offset = wall_offset  # Unix time minus the logic's clock, for Event.wall
+        self.event_key = keys.event(f"agent/{agent_id}")
         self.params = params
         self.keys = keys
         self.use_hub = use_hub
@@ -92,17 +68,21 @@ class AgentLogic:
         self.bundle: wire.Bundle | None = None  # the newest the hub sent
         self.from_bundle: wire.Bundle | None = None  # the bundle the candidates came from, if one
         self.pending: wire.Obs | None = None  # the tick not decided yet
-        self.deadline = math.inf  # lockstep: decide at this time at the latest
+        self.deadline = math.inf  # lockstep: decide at this time at the latest (the freeze timeout)
+        self.world_gone = False  # the world's token left (it, or the router, is down): no deadline runs
         self.own: wire.State | None = None
         self.lockstep = True  # the clock of the newest Obs
         self.last_cmd: wire.Cmd | None = None  # sent again if the same Obs comes again
         self.cmds = 0
         self.counters = CounterReport(
-            f"agent/{agent_id}", keys.stats(agent_id), self.drops, stats_period, now
+            f"agent/{agent_id}", keys.stats(agent_id), self.drops, stats_period, now, params.steps - 1
         )
+        self.refusals = Refusals(self.drops, self.store, keys.event(f"agent/{agent_id}"), wall_offset,
+                                 lambda: self.step.t, authenticated=authenticated)  # fmt: skip
         self.state_key, self.cmd_key = keys.state(agent_id), keys.cmd(agent_id)
         self.done = False  # an agent serves until it is stopped
         self.pilot = pilot  # hardware mode: the agent's body
+        self.behind, self.behind_t = 0, -2  # consecutive Obs older than its tick (`_behind`)
 
     # ------------------------------------------------------------ reading
     def reads_directly(self) -> bool:
@@ -112,9 +92,16 @@ class AgentLogic:
     def switch_due(self) -> bool:
         return self.reads_directly() != self.subscribed_direct
 
-    def reading_directly(self, direct: bool) -> None:
-        """The driver's subscription to the states now is (or is not) in place."""
+    def reading_directly(self, direct: bool) -> list[Out]:
+        """The driver's subscription to the states now is (or is not) in place;
+        what to publish: starting to read directly in a lockstep tick, the
+        agent's State once more (what it sent went to a hub that is gone, and
+        the others, reading directly now too, need it)."""
+        switched = direct and not self.subscribed_direct
         self.subscribed_direct = direct
+        if switched and self.use_hub and self.own is not None and self.own.t == self.step.t:
+            return self._own_again()
+        return NOTHING
 
     # ----------------------------------------------------------- messages
     def on_obs(self, key: str, raw: bytes, now: float) -> list[Out]:
@@ -124,11 +111,23 @@ class AgentLogic:
         except wire.WireError as err:
             self.drops.add(err)
             return NOTHING
+        w = self.refusals.writers  # open swarm: a second writer of the world's Obs is named
+        said = w.check("world", "Obs", obs.t, (obs.x, obs.targets), now) if w is not None else NOTHING
+        if said:
+            return [*said, *self._obs(obs, now)]
+        return self._obs(obs, now)
+
+    def _obs(self, obs: wire.Obs, now: float) -> list[Out]:
         self.hub_wait = None  # the run is on: the states are needed now, from wherever they come
+        if obs.t == self.step.t and self.own is not None and self.own.t == obs.t:
+            return self._again(obs, now)
         if obs.t <= self.step.t and not obs.joined:
-            if obs.t == self.step.t and self.own is not None and self.own.t == obs.t:
-                return self._again()
-            return NOTHING  # an old tick
+            if not self._behind(obs.t):
+                return NOTHING  # an old tick
+            # A stream of ticks behind this agent's: the tick it is at was no
+            # world's (a forged Obs from far ahead); it follows its world again.
+            why = f"the Obs of tick {self.step.t} was not the world's: back at tick {obs.t}"
+            self.drops.add(wire.WireError("time", why))
         if obs.t < self.step.t:
             self.bundle = None  # a restarted world: the old run's bundles outrank its own
             if self.plausible is not None:
@@ -143,34 +142,53 @@ class AgentLogic:
         if self.proofs is not None:
             self.proofs.observed(obs, state)
         self.pending, self.own, self.lockstep = obs, state, obs.lockstep
-        self.deadline = now + obs.wait
+        self.deadline = math.inf if obs.lockstep and self.world_gone else now + obs.wait
         self.store.begin(obs.t)
+        self.refusals.refresh(now)
         out = [*out, (self.state_key, state)]
         self._act(out, now)
         return out
 
-    def _again(self) -> list[Out]:
-        """This tick's State, and Cmd if decided, sent again (the Obs came again)."""
+    def _behind(self, t: int) -> bool:
+        """Whether Obs(t), older than this agent's tick, is the BEHIND_TICKS-th
+        of consecutive ticks so (a live world's, not a lone message)."""
+        self.behind = self.behind + 1 if t == self.behind_t + 1 else 1
+        self.behind_t = t
+        return self.behind >= BEHIND_TICKS
+
+    def _again(self, obs: wire.Obs, now: float) -> list[Out]:
+        """The Obs of this tick came again: its State, and Cmd if decided, sent
+        again; not decided yet, the Obs's roster is the one to wait for, and
+        the wait starts again."""
         assert self.own is not None
         out: list[Out] = [(self.state_key, self.own)]
+        pending = self.pending
+        if pending is not None:
+            if pending.lockstep:
+                if obs.roster != pending.roster:
+                    self.pending = replace(pending, roster=obs.roster)
+                self.deadline = math.inf if self.world_gone else now + obs.wait
+                self._act(out, now)
+            return out
         last = self.last_cmd
-        if self.pending is None and last is not None and last.t == self.own.t:
+        if last is not None and last.t == self.own.t:
             out += [(self.cmd_key, last)] if self.pilot is None else self.pilot.again()
         return out
 
     def on_state(self, key: str, raw: bytes, now: float) -> list[Out]:
-        p = self.params
         try:
-            st = wire.decode_state(raw, self.keys.agent_id(key, "state"), p.arena, p.n_agents)
-            if st.id == self.id:  # its own States never come back (remote only): another wrote it
-                raise wire.WireError("id", f"a State in agent {self.id}'s name, not from it")
-            if self.plausible is not None:
-                self.plausible.check(st)
-            self.store.add(st)
+            sender = self.keys.agent_id(key, "state")
         except wire.WireError as err:
             self.drops.add(err)
             return NOTHING
-        return self._decided(now)
+        return self.refusals.take(sender, now, lambda: self._state(raw, sender, now), self._decided)
+
+    def _state(self, raw: bytes, sender: int, now: float) -> None:
+        p = self.params
+        st = wire.decode_state(raw, sender, p.arena, p.n_agents)
+        if st.id == self.id:  # its own States never come back (remote only): another wrote it
+            raise wire.WireError("id", f"a State in agent {self.id}'s name, not from it")
+        self.refusals.accept(st, self.plausible, now)
 
     def on_bundle(self, key: str, raw: bytes, now: float) -> list[Out]:
         try:
@@ -196,6 +214,15 @@ class AgentLogic:
         out = self._own_again() if present else []
         self._act(out, now)  # a departure may complete the barrier
         return out
+
+    def on_world(self, key: str, present: bool, now: float) -> list[Out]:
+        """The world's token: while it is gone (the world or the router is
+        down) the freeze timeout does not run; when it is back, it starts again."""
+        self.world_gone = not present
+        pending = self.pending
+        if pending is not None and pending.lockstep:
+            self.deadline = now + pending.wait if present else math.inf
+        return NOTHING
 
     def on_hub(self, key: str, present: bool, now: float) -> list[Out]:
         came = present and not self.hub_alive
@@ -237,8 +264,13 @@ class AgentLogic:
             self.hub_wait = None  # no hub came: read directly (the driver switches)
         out: list[Out] = []
         obs = self.pending
-        if obs is not None and obs.lockstep and now >= self.deadline:
+        if obs is not None and obs.lockstep and now >= self.deadline and overslept(now, self.deadline):
+            self.deadline = now + obs.wait  # the agent was stopped: its queue first
+        elif obs is not None and obs.lockstep and now >= self.deadline:
+            missing = 0 if self.ready() else self.store.missing(obs.roster, excuse_gone=False)
             out += self._command(self.decide(), now)
+            if missing:
+                out.append(self._partial_event(obs, missing, now))
         if self.pilot is not None:
             out += self.pilot.on_time(now, self.pending is None, self.step.t + 1)
         report = self.counters.report(now, self.step.t)
@@ -261,8 +293,32 @@ class AgentLogic:
             out += self._command(self.decide(), now)
 
     def _command(self, cmd: wire.Cmd, now: float) -> list[Out]:
-        """A decision for the world (Cmd), or in hardware mode for the body."""
-        return [(self.cmd_key, cmd)] if self.pilot is None else self.pilot.command(cmd, now)
+        """A decision for the world (Cmd), or in hardware mode for the body;
+        with the run's last, the counters (`CounterReport.at_tick`)."""
+        out: list[Out] = [(self.cmd_key, cmd)] if self.pilot is None else self.pilot.command(cmd, now)
+        return out + self.counters.at_tick(now, cmd.t)
+
+    def on_body(self, key: str, raw: bytes, now: float) -> list[Out]:
+        """Hardware mode: the body has news (a pose it was waiting for, a fault)."""
+        if self.pilot is None:
+            return NOTHING
+        return self.pilot.on_body(now)
+
+    def _partial_event(self, obs: wire.Obs, missing: int, now: float) -> Out:
+        """A lockstep tick decided at the freeze timeout: from it on the run may
+        differ from the simulator's."""
+        why = (
+            f"agent {self.id} decided tick {obs.t} at its freeze timeout ({obs.wait:g} s) without"
+            f" {missing} roster state(s)"
+        )
+        detail: dict[str, int | float | str | bool] = {
+            "missing": missing, "exact": False, "may_differ_from": obs.t, "why": why,
+        }  # fmt: skip
+        wall = max(now + self.wall_offset, 0.0)
+        return (
+            self.event_key,
+            wire.Event(obs.t, wall, f"agent/{self.id}", "partial_decision", f"agent/{self.id}", detail),
+        )
 
     def shutdown(self) -> list[Out]:
         """The process is leaving: in hardware mode, stop the body first."""
@@ -280,7 +336,7 @@ class AgentLogic:
             return True
         # While it reads the hub no states come, and counting the missing
         # ones (the roster's N ids) at every Obs would be wasted.
-        return self.reads_directly() and self.store.missing(obs.roster) == 0
+        return self.reads_directly() and self.store.missing(obs.roster, excuse_gone=False) == 0
 
     def candidates(self) -> CandidateRows:
         obs, own, b = self.pending, self.own, self.bundle
@@ -302,8 +358,8 @@ class AgentLogic:
         obs = self.pending
         assert obs is not None
         if obs.lockstep and not self.ready():
-            missing = self.store.missing(obs.roster)
-            self.drops.partial(f"decided tick {obs.t} at the deadline without {missing} state(s)")
+            missing = self.store.missing(obs.roster, excuse_gone=False)
+            self.drops.partial(f"decided tick {obs.t} at the freeze timeout without {missing} state(s)")
         rows = self.candidates()
         self.pending = None
         self.deadline = math.inf

@@ -6,10 +6,11 @@ subscriptions and its token, and on the main thread keeps the states
 subscription in step with the hub: subscribed exactly while no hub is
 there to read. Every message is handled where it arrives (`reactor`).
 
-With `--body` the agent is in hardware mode (docs/hardware.md): it drives
-that simulated body (`zswarm.body`) and publishes its Pose instead of Cmds,
-within the safety flags `--stale-s` and `--geofence`; however the process
-ends (SIGTERM included) it stops the body first, before its session closes.
+With `--body KIND` the agent is in hardware mode (docs/hardware.md): it
+drives that body (a simulated one, a ROS 2 robot, or a plug-in:
+`zswarm.body.plugin`) and publishes its Pose instead of Cmds, within the
+safety flags `--stale-s` and `--geofence`; however the process ends
+(SIGTERM included) it stops the body first, before its session closes.
 """
 
 from __future__ import annotations
@@ -17,25 +18,28 @@ from __future__ import annotations
 import argparse
 import contextlib
 import ctypes
+import dataclasses
 import gc
+import threading
 import time
-import tomllib
+from collections.abc import Callable
 from pathlib import Path
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 
-from zswarm.body import BODIES, make_body
+from zswarm import wire
+from zswarm.body import BODIES, plugin, start_of
 from zswarm.body.safety import Geofence
-from zswarm.launch.node import with_plan
-from zswarm.net import counters, lifecycle, wire, zconfig
+from zswarm.core import strategy
+from zswarm.net import counters, lifecycle, zconfig
 from zswarm.net.agent_logic import AgentLogic
+from zswarm.net.agreement import check_world
 from zswarm.net.reactor import Clock, Reactor
-from zswarm.net.transport import Closeable, Publisher, QoS, Transport
+from zswarm.net.transport import Closeable, Publisher, QoS, Transport, TransportFactory
 from zswarm.params import ParamError, Params, add_param_arguments, params_from_args
 from zswarm.security import attest
 
 if TYPE_CHECKING:
-    from zswarm.body.diffdrive import DriveSpec
-    from zswarm.body.pilot import Pilot
+    from zswarm.net.pilot import Pilot
 
 # How long a new agent started with --hub waits for the hub's token (at most:
 # its first Obs ends the wait) before it reads the other agents directly.
@@ -55,10 +59,18 @@ AGENT_POLL = 1.0
 # 0.4 MiB) and never hands one out again; an agent of a 20-agent swarm frees
 # a few every tick (a roster, a bundle's columns), hundreds a second in
 # lockstep, and what they fill between two collections stays resident.
-# After gc.freeze at start-up (release_startup_memory) a collection walks
-# only what was made since: about 10 microseconds, not the 3 ms of every
-# module's objects.
+# Each collection freezes what survived it (`gc.freeze`), so the next walks
+# only what was made since: tens of microseconds. Without it every
+# collection walked everything made after start-up (the session, the
+# modules a run imports on first use, the logic's tables): most of the main
+# thread's CPU, a quarter of an agent's at 7 ticks a second
+# (docs/scaling.md, "Where an agent's tick goes").
 COLLECT_PERIOD = 0.1
+# Every this many seconds a collection first unfreezes everything, so that a
+# cycle among objects frozen earlier that has since become garbage is still
+# freed: what freezing can keep alive is bounded by what a minute makes.
+UNFREEZE_PERIOD = 60.0
+BODY = "body"  # the key a body's wake-up is handled under (no message: the pilot asks the body)
 
 
 def configure(parser: argparse.ArgumentParser) -> None:
@@ -69,12 +81,17 @@ def configure(parser: argparse.ArgumentParser) -> None:
     )  # fmt: skip
     hw = parser.add_argument_group("hardware mode (docs/hardware.md)")
     hw.add_argument(
-        "--body", choices=BODIES,
-        help="drive this simulated body and report its pose (the world runs with --hardware)",
+        "--body", metavar="KIND",
+        help=f"drive this body and report its pose (the world runs with --hardware): {', '.join(BODIES)},"
+        " a body another package registers, or module:Class",
     )  # fmt: skip
     hw.add_argument(
         "--body-config", metavar="FILE",
-        help="a diff-drive body's figures, a TOML table of zswarm.body.diffdrive.DriveSpec fields",
+        help="the body's configuration, a TOML table ([agents.<id>] overrides it for one agent)",
+    )  # fmt: skip
+    hw.add_argument(
+        "--body-option", action="append", default=[], metavar="KEY=VALUE",
+        help="one field of the body's configuration (repeatable; over --body-config)",
     )  # fmt: skip
     hw.add_argument(
         "--stale-s", type=float, default=1.0,
@@ -104,9 +121,11 @@ class AgentWiring:
         r.publish(keys.state(i), QoS.CONTROL)
         r.publish(keys.cmd(i), QoS.CONTROL)
         r.publish(keys.stats(i), QoS.STATS)
+        r.publish(logic.event_key, QoS.MONITOR)  # partial decisions, a quarantine it imposes (quarantine.py)
         if logic.pilot is not None:
             r.publish(keys.pose(i), QoS.CONTROL)
         transport.follow(keys.all_agent_alive, r.on_presence(logic.on_alive))
+        transport.follow(keys.world_alive, r.on_presence(logic.on_world))
         transport.subscribe(keys.obs(i), r.on(logic.on_obs))
         if logic.use_hub:
             transport.follow(keys.hub_alive, r.on_presence(logic.on_hub))
@@ -140,37 +159,36 @@ class AgentWiring:
                 sub.close()
             self.states = []
             self.log.put(b"reading the hub's bundles")
-        with self.reactor.lock:
-            logic.reading_directly(want)
+        self.reactor.call(lambda: logic.reading_directly(want))
 
 
-def drive_spec(path: str | None) -> DriveSpec:
-    """The diff-drive body's figures from --body-config (default: the sourced ones)."""
-    from zswarm.body.diffdrive import DriveSpec  # numpy: only for an agent with a body
-
-    if path is None:
-        return DriveSpec()
-    try:
-        data = tomllib.loads(Path(path).read_text())
-    except (OSError, tomllib.TOMLDecodeError) as exc:
-        raise ParamError(f"--body-config {path}: {exc}") from None
-    return DriveSpec.from_dict(data, f"--body-config {path}")
-
-
-def make_pilot(args: argparse.Namespace, params: Params, keys: wire.Keys, now: float) -> Pilot | None:
-    """Hardware mode's body and safety rules from the flags (None without --body)."""
-    if args.body_config is not None and args.body != "diffdrive":
-        raise ParamError("--body-config is for --body diffdrive")
+def body_setup(args: argparse.Namespace, params: Params) -> plugin.BodySetup | None:
+    """Hardware mode's body from the flags, checked (None without --body); no session yet."""
     if not 0 < args.stale_s <= 3600:
         raise ParamError(f"--stale-s={args.stale_s} is not allowed: seconds in (0, 3600]")
-    fence = Geofence(params.arena, args.geofence)
+    Geofence(params.arena, args.geofence)
     if args.body is None:
+        if args.body_config is not None or args.body_option:
+            raise ParamError("--body-config and --body-option configure a --body")
         return None
-    from zswarm.body.pilot import Pilot  # only for an agent with a body
+    config, source = plugin.load_config(args.body_config, args.id, args.body_option)
+    setup = plugin.BodySetup(args.id, params, start_of(args.id, params), config, source)
+    plugin.check(args.body, setup)
+    return setup
 
-    spec = drive_spec(args.body_config)
-    body = make_body(args.body, args.id, params, spec)
-    return Pilot(args.id, params, keys, body, now, tick_hz=spec.tick_hz, stale_s=args.stale_s, fence=fence)
+
+def make_pilot(args: argparse.Namespace, params: Params, keys: wire.Keys, now: float,
+               session: Any = None, wake: Any = None) -> Pilot | None:  # fmt: skip
+    """Hardware mode's body and safety rules from the flags (None without --body)."""
+    setup = body_setup(args, params)
+    if setup is None:
+        return None
+    from zswarm.net.pilot import Pilot  # only for an agent with a body
+
+    setup = dataclasses.replace(setup, session=session, wake=wake or setup.wake)
+    body = plugin.make(args.body, setup)
+    return Pilot(args.id, params, keys, body, now, tick_hz=float(getattr(body, "tick_hz", 1.0)),
+                 stale_s=args.stale_s, fence=Geofence(params.arena, args.geofence))  # fmt: skip
 
 
 def memory() -> str:
@@ -184,16 +202,25 @@ def memory() -> str:
 
 
 class Collector:
-    """A full garbage collection at most every `period` seconds (COLLECT_PERIOD says why)."""
+    """A full garbage collection at most every `period` seconds, freezing
+    what survives it, and every `unfreeze` seconds one over everything
+    (COLLECT_PERIOD and UNFREEZE_PERIOD say why)."""
 
-    def __init__(self, clock: Clock, period: float = COLLECT_PERIOD) -> None:
-        self.clock, self.period = clock, period
+    def __init__(
+        self, clock: Clock, period: float = COLLECT_PERIOD, unfreeze: float = UNFREEZE_PERIOD
+    ) -> None:
+        self.clock, self.period, self.unfreeze = clock, period, unfreeze
         self.due = clock() + period
+        self.thaw_due = clock() + unfreeze
 
     def __call__(self) -> None:
         now = self.clock()
         if now >= self.due:
+            if now >= self.thaw_due:
+                gc.unfreeze()
+                self.thaw_due = now + self.unfreeze
             gc.collect()
+            gc.freeze()
             self.due = now + self.period
 
 
@@ -218,9 +245,11 @@ def release_startup_memory() -> bool:
     return True
 
 
-def run(args: argparse.Namespace) -> int:
-    args = with_plan(args, "agent", configure)
+def run(
+    args: argparse.Namespace, transport: TransportFactory | None = None, stop: threading.Event | None = None
+) -> int:
     params = params_from_args(args)
+    params.require_sync("the live swarm (zswarm agent)")
     if not 0 <= args.id < params.n_agents:
         raise ParamError(f"--id={args.id} is not allowed: an agent id in [0, N) = [0, {params.n_agents})")
     counters.check_stats_period(args)
@@ -229,16 +258,31 @@ def run(args: argparse.Namespace) -> int:
     name = f"agent {args.id}"
     verifier = attest.verifier_of(args)
 
-    make_pilot(args, params, keys, 0.0)  # bad flags are refused before anything opens
+    body_setup(args, params)  # bad flags are refused before anything opens (the body's module loaded)
+    # Its strategy's module too, before start-up's memory is released (a plug-in names it, module:attr).
+    strategy.load(params.strategy)
 
     def body(shell: lifecycle.Shell) -> int:
-        now = time.monotonic()
-        logic = AgentLogic(args.id, params, keys, now, use_hub=args.hub, stats_period=args.stats_period,
-                           pilot=make_pilot(args, params, keys, now), verifier=verifier,
-                           hub_grace=HUB_GRACE)  # fmt: skip
-        shell.at_end(lambda: lifecycle.log(name, f"stopped after {logic.cmds} command(s); {memory()}"))
         release_startup_memory()
-        agent = AgentWiring(logic, shell.open_transport(), lifecycle.LogLines(name))
+        transport = shell.open_transport(params=params)
+        now = time.monotonic()
+        woken: list[Callable[[], None]] = []  # the reactor's, once it is there
+
+        def wake() -> None:
+            if woken:
+                woken[0]()
+
+        pilot = make_pilot(args, params, keys, now, session=getattr(transport, "session", None), wake=wake)
+        logic = AgentLogic(args.id, params, keys, now, use_hub=args.hub, stats_period=args.stats_period,
+                           pilot=pilot, verifier=verifier, hub_grace=HUB_GRACE,
+                           wall_offset=time.time() - now, authenticated=zconfig.logs_in(args))  # fmt: skip
+        shell.at_end(lambda: lifecycle.log(name, f"stopped after {logic.cmds} command(s); {memory()}"))
+        agent = AgentWiring(logic, transport, lifecycle.LogLines(name))
+        if pilot is not None:
+            on_body = agent.reactor.on(logic.on_body)
+            woken.append(lambda: on_body(BODY, b""))
+        # Ends the agent (ParamsDiffer) if the world runs other parameters or another wire.
+        check_world(transport, keys, params, "this agent", name, on_differ=agent.reactor.fail)
         # Registered after the transport, so it runs before the session
         # closes: the body stops first, however the process ends.
         shell.at_end(lambda: stop_body(agent))
@@ -252,13 +296,17 @@ def run(args: argparse.Namespace) -> int:
         agent.reactor.serve(shell.watch.check, after_turn, poll=AGENT_POLL)
         return 0
 
-    return lifecycle.run_process(args, name, body)
+    return lifecycle.run_process(args, name, body, transport, stop)
 
 
 def stop_body(agent: AgentWiring) -> None:
-    """Stop the body (under the lock), then try to say so on the wire."""
+    """Stop the body (under the lock), then try to say so on the wire, then close the body."""
     with agent.reactor.lock:
         out = agent.logic.shutdown()
     with contextlib.suppress(Exception):  # the body is stopped; the message is a courtesy
         for key, msg in out:
             agent.reactor.pubs[key].put(msg.encode())
+    pilot = agent.logic.pilot
+    close = getattr(pilot.body, "close", None) if pilot is not None else None
+    if close is not None:
+        close()  # a body with a link of its own sends its last stop and leaves, before the session closes

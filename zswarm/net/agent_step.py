@@ -1,10 +1,13 @@
 """One agent's half of the reference step, without I/O and without numpy.
 
-This module owns steps 2 and 3 of the split described in `split`: the
-agent's memory, its own sighting and the State it publishes
-(`AgentStep.observe`), and steps 4 to 8 from the candidates' rows
-(`AgentStep.decide`). It touches plain Python floats only
-(`zswarm.core.one_agent`), so an agent process never loads numpy.
+This module owns the agent's part of the split described in `split`: its
+memory, its phases 2 and 3 (its S, its own sighting) and the State it
+publishes (`AgentStep.observe`), and phase 4-8 from the candidates' rows
+(`AgentStep.decide`), in the order of `zswarm.core.phases.ORDER`. Phase
+4-8 is the strategy's that the parameter `strategy` names
+(`zswarm.core.strategy`: the paper's by default, loaded once at start-up).
+It touches plain Python floats only (`zswarm.core.one_agent`), so an agent
+of the paper's strategy never loads numpy. docs/runtime.md, "Logic and drivers".
 """
 
 from __future__ import annotations
@@ -12,25 +15,35 @@ from __future__ import annotations
 import bisect
 from collections.abc import Iterable, Sequence
 from dataclasses import dataclass
+from typing import Any
 
 from zswarm.core import one_agent as one
+from zswarm.core import strategy
 from zswarm.core.constants import NONE
-from zswarm.net.wire import Bundle, Cmd, Obs, State
 from zswarm.params import Params
+from zswarm.wire import Bundle, Cmd, Obs, State
 
 
 class AgentStep:
     """One agent's memory and its half of the step.
 
     It steps its single row with `zswarm.core.one_agent` (plain floats,
-    bit-identical to the array rules, and much faster on one row than numpy).
+    bit-identical to the array rules, and much faster on one row than numpy),
+    and decides with its strategy (`zswarm.core.strategy.decide`), whose own
+    state it keeps beside the row.
     """
 
     def __init__(self, agent_id: int, params: Params) -> None:
+        params.require_sync("the live swarm (zswarm agent)")
         self.id = agent_id
         self.params = params
+        self.rule = strategy.load(params.strategy)
         self.mem: one.Row | None = None
         self.t = -1
+        self.reported = False  # phase 2: the S its Cmd of tick t reports
+        self.state: Any = None  # the strategy's own, after its last decision
+        self.before: Any = None  # and before this tick's: a decision made again starts from it
+        self.seen: list[tuple[int, float, float]] = []  # the targets within rho this tick
 
     def fresh(self, x: tuple[float, float]) -> one.Row:
         """The initial memory (as `initial_agents` gives it) at pose x."""
@@ -40,14 +53,18 @@ class AgentStep:
         )  # fmt: skip
 
     def observe(self, obs: Obs) -> State:
-        """Step 3 on the world's observation; returns what to publish."""
+        """Phases 2 and 3 on the world's observation; returns what to publish."""
         p, t = self.params, obs.t
         m = self.mem
         if m is None or obs.joined:
             mem = self.fresh(obs.x)
+            self.state = self.rule.start(self.id, p)
         else:  # as dataclasses.replace(m, x=obs.x), which costs ten times more
             mem = one.Row(m.id, obs.x, m.v, m.a_r, m.p_self, m.t_self, m.p_att, m.t_att, m.tracking)
-        mem = one.sight_one(mem, [(a, b) for _, a, b in sorted(obs.targets)], t, p)
+        self.reported = one.engagement_one(mem)
+        self.seen = seen = sorted(obs.targets)
+        self.before = self.state
+        mem = one.sight_one(mem, [(a, b) for _, a, b in seen], t, p)
         share_p, share_t = one.shared_memory_one(mem, t, p)
         self.mem = mem
         self.t = t
@@ -57,11 +74,11 @@ class AgentStep:
         )  # fmt: skip
 
     def decide(self, t: int, cands: CandidateRows) -> Cmd:
-        """Steps 4 to 8 from the candidates' rows (this agent's included)."""
+        """Phase 4-8 from the candidates' rows (this agent's included)."""
         assert self.mem is not None and t == self.t, "decide() follows observe() of the same tick"
-        reported = self.mem.tracking
-        self.mem = one.decide_one(self.mem, cands.ids, cands.rows, cands.share_t, t, self.params)
-        return Cmd(t=t, id=self.id, v=self.mem.v, s=reported)
+        view = strategy.View(t, self.params, self.mem, cands.ids, cands.rows, cands.share_t, self.seen)
+        self.mem, self.state = strategy.decide(self.rule, view, self.before)
+        return Cmd(t=t, id=self.id, v=self.mem.v, s=self.reported)
 
 
 @dataclass(slots=True)
@@ -77,6 +94,10 @@ class CandidateRows:
     ids: Sequence[int]
     rows: Sequence[float]
     share_t: Sequence[int]
+
+    def with_share_t(self, share_t: Sequence[int]) -> CandidateRows:
+        """The same rows with these offered stamps."""
+        return CandidateRows(self.ids, self.rows, share_t)
 
     @classmethod
     def of_states(cls, states: Iterable[State]) -> CandidateRows:

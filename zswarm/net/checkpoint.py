@@ -3,32 +3,22 @@
 This module owns what a checkpoint holds, its file format and how it is
 written and read. The world's logic returns a `Checkpoint` on the key
 `CHECKPOINT` (not a network key) whenever a tick closes, before the next
-tick's Obs, and its driver hands it to a `CheckpointFile`.
-
-A checkpoint holds the world's half of the step after tick t - 1 closed:
-the tick t to open next, every agent id's pose, the targets' whole state
-(positions, headings, waypoints and their ages, contact and dash counters),
-the running sums behind Xi and Theta, the roster of tick t - 1 (who carries
-on with its memory), the world's counters, the closed tick's Tick if it
-was not published yet, and the Unix time that tick closed (a resumed world
-tells from it how long it was down). The targets' random draws are counter based (a
-function of the seed, the target and the tick), so the tick is their whole
-stream position. Agents keep their own memory: they carry on.
-
-The file holds two slots and is written in place, one slot per tick in
-turn, each slot its payload behind a header (a sequence number, the
-length, a CRC-32 of both and the payload). A world killed in the middle of
-a write leaves that slot torn and the other whole: the loader takes the
-newest slot whose checksum holds. It is refused (and the process stops
-with a message) when it is of another format, swarm or parameters.
+tick's Obs, and its driver hands it to a `CheckpointFile`. The targets'
+draws are counter based, so the tick is their whole stream position; agents
+keep their own memory. docs/runtime.md, "Faults the runtime survives" (World
+restart, The checkpoint file).
 """
 
 from __future__ import annotations
 
+import contextlib
+import errno
 import json
+import math
 import os
 import struct
 import zlib
+from collections.abc import Callable
 from dataclasses import dataclass, fields
 from pathlib import Path
 from typing import Any
@@ -104,6 +94,9 @@ class Checkpoint:
     late_cmds: int
     unsent_tick: bytes  # the encoded Tick of t - 1 if not published yet, else b""
     wall: float  # Unix time when tick t - 1 closed (NaN: unknown), to tell how long the world was down
+    # Unix time the run's first tick opened (NaN: unknown), so that a resumed
+    # world's summary times the whole run, not only its own part of it.
+    started_wall: float = math.nan
 
     def encode(self) -> bytes:
         body = {
@@ -111,7 +104,7 @@ class Checkpoint:
             "targets": {f.name: _array(getattr(self.targets, f.name)) for f in fields(Targets)},
             "covered_sum": self.covered_sum, "engaged_sum": self.engaged_sum, "steps": self.steps,
             "previous": list(self.previous), "late_ticks": self.late_ticks, "late_cmds": self.late_cmds,
-            "unsent_tick": self.unsent_tick, "wall": self.wall,
+            "unsent_tick": self.unsent_tick, "wall": self.wall, "started_wall": self.started_wall,
         }  # fmt: skip
         out: bytes = msgpack.packb(body, use_bin_type=True)
         return out
@@ -138,6 +131,7 @@ def decode(raw: bytes, params: Params, swarm: str) -> Checkpoint:
             steps=int(body["steps"]), previous=tuple(int(i) for i in body["previous"]),
             late_ticks=int(body["late_ticks"]), late_cmds=int(body["late_cmds"]),
             unsent_tick=bytes(body["unsent_tick"]), wall=float(body["wall"]),
+            started_wall=float(body.get("started_wall", math.nan)),  # absent from older checkpoints
         )  # fmt: skip
     except (KeyError, TypeError, ValueError) as exc:
         raise CheckpointError(f"checkpoint field missing or malformed ({exc})") from None
@@ -241,8 +235,10 @@ class CheckpointFile:
     loss or a kernel crash may lose the newest checkpoints.
     """
 
-    def __init__(self, path: Path) -> None:
+    def __init__(self, path: Path, on_full: Callable[[str], None] | None = None) -> None:
         self.path = path
+        self.on_full = on_full  # told once when the disk has no room: checkpoints are then skipped
+        self.told = False
         self.fd = -1
         self.slot = 0
         self.seq = 0  # of the newest whole slot
@@ -277,6 +273,23 @@ class CheckpointFile:
         self.next = 1
 
     def put(self, payload: bytes) -> None:
+        """Write a checkpoint; on a full disk (ENOSPC, EDQUOT, EFBIG) it is
+        skipped, said once (`on_full`): the run goes on, resumable from the
+        last one that was written."""
+        try:
+            self._put(payload)
+        except OSError as exc:
+            if exc.errno not in (errno.ENOSPC, errno.EDQUOT, errno.EFBIG):
+                raise
+            with contextlib.suppress(OSError):
+                self.path.with_name(self.path.name + ".tmp").unlink()
+            if not self.told and self.on_full is not None:
+                self.told = True
+                self.on_full(
+                    f"cannot write the checkpoint {self.path}: {exc.strerror}; checkpoints are skipped"
+                )
+
+    def _put(self, payload: bytes) -> None:
         opened = self.fd >= 0 or self._open()
         self.seq += 1
         record = RECORD.pack(self.seq, len(payload), _crc(self.seq, payload)) + payload

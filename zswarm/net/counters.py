@@ -4,7 +4,8 @@ This module owns when a process reports its `wire.Drops` (every
 `--stats-period` seconds, as a `wire.Stats`) and when it says so in its
 log (only when they grew since the last report), and how a reader of the
 swarm gathers those reports (`SwarmRefusals`). It reads no clock: the
-logic that holds it passes the time.
+logic that holds it passes the time. docs/wire.md, "Validation and the
+refusal counters".
 """
 
 from __future__ import annotations
@@ -12,7 +13,7 @@ from __future__ import annotations
 import argparse
 from collections import Counter
 
-from zswarm.net import wire
+from zswarm import wire
 from zswarm.net.transport import LOG, Note, Out
 from zswarm.params import ParamError
 
@@ -27,16 +28,20 @@ def check_stats_period(args: argparse.Namespace) -> None:
 
 
 class CounterReport:
-    """`drops` on `key` every `period` seconds from `now`, and a log line when they grew."""
+    """`drops` on `key` every `period` seconds from `now`, and once more at
+    the run's `last_tick`; a log line when they grew."""
 
-    def __init__(self, source: str, key: str, drops: wire.Drops, period: float, now: float) -> None:
+    def __init__(self, source: str, key: str, drops: wire.Drops, period: float, now: float,
+                 last_tick: int) -> None:  # fmt: skip
         self.source, self.key, self.drops, self.period = source, key, drops, period
+        self.last_tick = last_tick
         self.due = now + period  # the next report
         self._logged = 0
 
-    def report(self, now: float, t: int) -> list[Out]:
-        """What to publish at `now` (nothing before the report is due); t: the newest tick seen."""
-        if now < self.due:
+    def report(self, now: float, t: int, final: bool = False) -> list[Out]:
+        """What to publish at `now` (nothing before the report is due, unless
+        `final`); t: the newest tick seen."""
+        if now < self.due and not final:
             return []
         self.due = now + self.period
         out: list[Out] = [(self.key, wire.Stats(self.source, t, self.drops.as_dict()))]
@@ -46,6 +51,12 @@ class CounterReport:
                 (LOG, Note(f"refused or partial so far: {self.drops.as_dict()}; last: {self.drops.last}"))
             )
         return out
+
+    def at_tick(self, now: float, t: int) -> list[Out]:
+        """With the message of tick t, the report at once if t is the run's
+        last: the monitor's end record takes the newest report, not one a
+        period old."""
+        return self.report(now, t, final=True) if t == self.last_tick else []
 
 
 class SwarmRefusals:

@@ -14,7 +14,7 @@ from __future__ import annotations
 import threading
 from collections import deque
 
-from zswarm.net import wire
+from zswarm import wire
 from zswarm.net.transport import Publisher
 
 # 60 s at 100 ticks/s: a monitor restarted within a minute fills its gap.

@@ -1,38 +1,23 @@
 """The hub's process logic: each tick's agent states in, one Bundle out.
 
-Why a hub: agents that read each other directly need N^2 deliveries a
-tick, and on one machine each costs a Python wake-up and a decode. Through
-the hub a tick is N States in and one Bundle out, which the router fans
-out. The hub runs no strategy: each agent still picks its k nearest from
-the bundle, exactly the states it would have read directly, so decisions
-and parity are unchanged. It stands in for a shared broadcast medium; on
-real robots leave it out (it would be a single point of failure).
-
-Per tick t the world's Roster(t) names the agents; the hub waits for State(t)
-of each not known to have left (liveliness), until Roster.wait seconds after
-the Roster came (the world sets it: in lockstep less than the agents wait
-for the bundle, in real time half a period), then publishes Bundle(t):
-
-* lockstep: the roster's states of tick t, which agents decide tick t on;
-* real time: the newest state of each roster agent, at most STALE_TICKS old,
-  which agents decide tick t + 1 on.
-
-Every State is validated as an agent would (`wire.decode_state`, the id
-must match the key, and the plausibility checks of
-`zswarm.security.plausible`, which agents reading the bundle cannot run);
-refused ones are counted and reported on ``hub/stats``. A State's
-attestation of its offer travels in the bundle unchanged: the agents check
-it, with the world's key, as they would on the State. This module reads no clock and touches no network
-(`hub_node` wires it).
+Per tick the world's Roster(t) names the agents; the hub waits for their
+State(t), at most `Roster.wait` seconds, then publishes Bundle(t). It runs
+no strategy, and validates every State as an agent would, the plausibility
+checks included (`zswarm.security.plausible`, which agents reading the
+bundle cannot run); a State's attestation travels in the bundle unchanged.
+It reads no clock and touches no network (`hub_node` wires it).
+docs/runtime.md, "The hub" and "Membership and clocks"; docs/faults.md,
+"What is exact in lockstep".
 """
 
 from __future__ import annotations
 
 import math
 
-from zswarm.net import wire
+from zswarm import wire
 from zswarm.net.counters import CounterReport
-from zswarm.net.gather import StateStore
+from zswarm.net.gather import StateStore, overslept
+from zswarm.net.quarantine import Refusals
 from zswarm.net.transport import Out
 from zswarm.params import Params
 from zswarm.security.plausible import Plausibility
@@ -41,16 +26,23 @@ NOTHING: list[Out] = []  # returned, never changed
 
 
 class HubLogic:
-    def __init__(self, params: Params, keys: wire.Keys, now: float, stats_period: float = 1.0) -> None:
+    def __init__(self, params: Params, keys: wire.Keys, now: float, stats_period: float = 1.0,
+                 wall_offset: float = 0.0, authenticated: bool = False) -> None:  # fmt: skip
+        """`authenticated`: as AgentLogic's (quarantine.Refusals)."""
         self.params = params
         self.keys = keys
+        self.wall_offset = wall_offset  # Unix time minus the logic's clock, for Event.wall
+        self.event_key = keys.event("hub")
+        self.world_gone = False  # the world's token left: the wait does not run
         self.drops = wire.Drops()
         self.store = StateStore()
         self.roster: wire.Roster | None = None  # the tick being gathered, until its bundle is out
         self.deadline = math.inf
         self.bundles = 0
-        self.counters = CounterReport("hub", keys.hub_stats, self.drops, stats_period, now)
+        self.counters = CounterReport("hub", keys.hub_stats, self.drops, stats_period, now, params.steps - 1)
         self.plausible = Plausibility(params)
+        self.refusals = Refusals(self.drops, self.store, keys.event("hub"), wall_offset, lambda: self.store.t,
+                                 authenticated=authenticated)  # fmt: skip
         self.done = False  # the hub serves until it is stopped
 
     def on_roster(self, key: str, raw: bytes, now: float) -> list[Out]:
@@ -65,23 +57,31 @@ class HubLogic:
         if roster.t != self.store.t:
             if roster.t < self.store.t:
                 self.plausible.forget()  # a restarted world: its agents' poses start afresh
-            self.roster = roster
             self.store.begin(roster.t)
-            self.deadline = now + roster.wait
-        return self._complete()
+            self.refusals.refresh(now)
+        elif not roster.lockstep:
+            return NOTHING  # real time: the world sends each Roster once
+        # A new tick, or lockstep's same Roster(t) again: the roster to wait
+        # for (smaller when an agent left), the wait from now, and the bundle
+        # (again) once whole.
+        self.roster = roster
+        self.deadline = math.inf if roster.lockstep and self.world_gone else now + roster.wait
+        return self._complete(now)
 
     def on_state(self, key: str, raw: bytes, now: float) -> list[Out]:
         # A state may come before its tick's Roster: the StateStore keeps a
         # few ticks ahead, and the Roster's tick then finds it there.
-        p = self.params
         try:
-            st = wire.decode_state(raw, self.keys.agent_id(key, "state"), p.arena, p.n_agents)
-            self.plausible.check(st)
-            self.store.add(st)
+            sender = self.keys.agent_id(key, "state")
         except wire.WireError as err:
             self.drops.add(err)
             return NOTHING
-        return self._complete()
+        state, complete = lambda: self._state(raw, sender, now), lambda _: self._complete(now)
+        return self.refusals.take(sender, now, state, complete)
+
+    def _state(self, raw: bytes, sender: int, now: float) -> None:
+        p = self.params
+        self.refusals.accept(wire.decode_state(raw, sender, p.arena, p.n_agents), self.plausible, now)
 
     def on_alive(self, key: str, present: bool, now: float) -> list[Out]:
         try:
@@ -89,7 +89,15 @@ class HubLogic:
         except wire.WireError as err:
             self.drops.add(err)
             return NOTHING
-        return self._complete()  # a departure may complete the tick
+        return self._complete(now)  # real time: a departure may complete the tick
+
+    def on_world(self, key: str, present: bool, now: float) -> list[Out]:
+        """The world's token: while it is gone (the world or the router is
+        down) the lockstep wait does not run; when it is back it starts again."""
+        self.world_gone = not present
+        if self.roster is not None and self.roster.lockstep:
+            self.deadline = now + self.roster.wait if present else math.inf
+        return NOTHING
 
     def wake_at(self) -> float:
         due = self.counters.due
@@ -98,19 +106,40 @@ class HubLogic:
     def on_time(self, now: float) -> list[Out]:
         out: list[Out] = []
         if self.roster is not None and now >= self.deadline:
-            out.append((self.keys.hub_states, self.bundle()))
+            if self.roster.lockstep and overslept(now, self.deadline):
+                self.deadline = now + self.roster.wait  # the hub was stopped: its queue first
+            else:
+                out += self._bundle_out(now)
         report = self.counters.report(now, self.store.t)
         return out + report if report else out
 
-    def _complete(self) -> list[Out]:
+    def _complete(self, now: float) -> list[Out]:
         """The bundle as soon as every awaited state is in."""
         if self.roster is None or self.missing():
             return NOTHING
-        return [(self.keys.hub_states, self.bundle())]
+        return [(self.keys.hub_states, self.bundle()), *self.counters.at_tick(now, self.store.t)]
+
+    def _bundle_out(self, now: float) -> list[Out]:
+        """The bundle at the end of the wait: in lockstep, with the Event of a partial one."""
+        roster = self.roster
+        assert roster is not None
+        missing = self.missing() if roster.lockstep else 0
+        out: list[Out] = [(self.keys.hub_states, self.bundle())]
+        if missing:
+            why = (
+                f"the hub sent the bundle of tick {roster.t} at its freeze timeout without {missing} state(s)"
+            )
+            detail: dict[str, int | float | str | bool] = {
+                "missing": missing, "exact": False, "may_differ_from": roster.t, "why": why,
+            }  # fmt: skip
+            wall = max(now + self.wall_offset, 0.0)
+            out.append((self.event_key, wire.Event(roster.t, wall, "hub", "partial_bundle", "hub", detail)))
+        return out + self.counters.at_tick(now, self.store.t)
 
     def missing(self) -> int:
+        """Roster states not here (in real time, of agents not known to have left)."""
         assert self.roster is not None
-        return self.store.missing(self.roster.ids)
+        return self.store.missing(self.roster.ids, excuse_gone=not self.roster.lockstep)
 
     def bundle(self) -> wire.Bundle:
         """Bundle of the tick being gathered; the hub then waits for the next Roster."""
@@ -119,6 +148,7 @@ class HubLogic:
         self.roster = None
         self.deadline = math.inf
         self.bundles += 1
-        if roster.lockstep and self.store.missing(roster.ids):
-            self.drops.partial(f"bundle of tick {roster.t} without {self.store.missing(roster.ids)} state(s)")
+        missing = self.store.missing(roster.ids, excuse_gone=False) if roster.lockstep else 0
+        if missing:
+            self.drops.partial(f"bundle of tick {roster.t} without {missing} state(s)")
         return wire.Bundle.of(roster.t, self.store.gathered(roster.ids, roster.lockstep))

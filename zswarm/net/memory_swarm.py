@@ -1,34 +1,178 @@
 """A whole swarm in one Python process: the world, N agents, the hub and the
 monitor, each its own logic and reactor, wired through a `MemoryBus`.
 
-This module owns running the processes' real code (logic, wiring,
-reactor) without Zenoh, threads or a real clock: one thread delivers every
-message in order (`MemoryBus.pump`), turns each process's main thread
-(`Reactor.turn`), and when nothing is left to do moves a fake clock to the
-earliest time a process asked to be woken at. It is as deterministic as the
-simulator, and a lockstep run must equal it bit for bit.
+This module owns running the processes' real code without Zenoh, threads or
+a real clock: one thread delivers every message in order, turns each
+process's main thread (`Reactor.turn`) and, when nothing is left to do,
+moves a fake clock to the earliest wake-up asked for. A lockstep run equals
+the simulator bit for bit. Faults of the runtime's own processes land at any
+message (`deliver(n)`, and `cut` and `mend` over a `LinkedBus`).
+docs/api.md, "zswarm.testing".
 """
 
 from __future__ import annotations
 
 import json
 import math
-from collections.abc import Callable
+import random
+from collections.abc import Callable, Iterable
 from dataclasses import dataclass, field
 from typing import Any
 
-from zswarm.net import checkpoint, wire
+from zswarm import wire
+from zswarm.net import checkpoint
 from zswarm.net.agent_logic import AgentLogic
 from zswarm.net.agent_node import AgentWiring
 from zswarm.net.hub_logic import HubLogic
 from zswarm.net.hub_node import wire_hub
-from zswarm.net.monitor_logic import MonitorLogic
+from zswarm.net.monitor_logic import MonitorLogic, read_resume
 from zswarm.net.monitor_node import wire_monitor
 from zswarm.net.reactor import Reactor
-from zswarm.net.transport import MemoryBus, MemoryTransport
-from zswarm.net.world_logic import WorldLogic
+from zswarm.net.transport import (
+    Answer,
+    Closeable,
+    Handler,
+    MemoryBus,
+    MemoryTransport,
+    PresenceHandler,
+    _Closer,
+    key_matcher,
+)
+from zswarm.net.world_logic import DEFAULT_DEADLINE, WorldLogic
 from zswarm.net.world_node import wire_world
 from zswarm.params import Params
+
+
+class LinkedTransport(MemoryTransport):
+    """A process's connection to a `LinkedBus`: what it declares is its own."""
+
+    bus: LinkedBus
+
+    def follow(self, key_expr: str, handler: PresenceHandler) -> Closeable:
+        return self._hold(self.bus.follow_as(self, key_expr, handler))
+
+    def token(self, key: str) -> Closeable:
+        return self._hold(self.bus.token_as(self, key))
+
+    def queryable(self, key: str, answer: Answer) -> Closeable:
+        return self._hold(self.bus.queryable_as(self, key, answer))
+
+    def get(self, key: str, payload: bytes, timeout: float) -> list[bytes]:
+        if self.closed:
+            raise RuntimeError(f"get on {key!r} after its transport closed")
+        return self.bus.get_as(self, key, payload)
+
+
+class LinkedBus(MemoryBus):
+    """A `MemoryBus` whose processes reach each other through a router: each
+    has a link that `cut` takes down and `mend` brings back.
+
+    Two processes hear each other (samples, tokens, queries) only while both
+    links are up; a process always hears itself. A sample queued on a link
+    that goes down before it is delivered is lost. When links change, every
+    follower hears the tokens it stops or starts seeing, as Zenoh says them
+    to a client; those that come again come in an order drawn from `seed`.
+    `budget`, when set, is how many more deliveries `pump` makes.
+    """
+
+    def __init__(self, seed: int = 0) -> None:
+        super().__init__()
+        self.down: set[MemoryTransport] = set()
+        self.rng = random.Random(seed)
+        self.budget: int | None = None
+        self._holders: dict[str, list[MemoryTransport]] = {}
+        self._watchers: list[tuple[MemoryTransport, Callable[[str], bool], PresenceHandler]] = []
+        self._answers: list[tuple[MemoryTransport, str, Answer]] = []
+
+    def transport(self) -> LinkedTransport:
+        return LinkedTransport(self)
+
+    def linked(self, a: MemoryTransport, b: MemoryTransport) -> bool:
+        return a is b or (a not in self.down and b not in self.down)
+
+    def pump(self, limit: int = 10_000_000) -> int:
+        done = 0
+        while self._queue and self.budget != 0:
+            if done >= limit:
+                raise RuntimeError(f"more than {limit} deliveries in one pump: a message loop?")
+            handler, key, payload = self._queue.popleft()
+            handler(key, payload)
+            done += 1
+            if self.budget is not None:
+                self.budget -= 1
+        return done
+
+    def _put(self, origin: MemoryTransport, key: str, payload: bytes) -> None:
+        for owner, matches, handler, remote_only in self._subs:
+            if matches(key) and not (remote_only and owner is origin) and self.linked(origin, owner):
+                self._queue.append((self._carry(origin, owner, handler), key, payload))
+
+    def _carry(self, origin: MemoryTransport, owner: MemoryTransport, handler: Handler) -> Handler:
+        """Delivered only if the link still holds when its turn comes."""
+
+        def deliver(key: str, payload: bytes) -> None:
+            if self.linked(origin, owner) and not owner.closed:
+                handler(key, payload)
+
+        return deliver
+
+    def _seen(self, watcher: MemoryTransport) -> set[str]:
+        return {k for k, owners in self._holders.items() if any(self.linked(o, watcher) for o in owners)}
+
+    def _views(self) -> list[set[str]]:
+        return [self._seen(w) for w, _, _ in self._watchers]
+
+    def _announce(self, before: list[set[str]], shuffle: bool = False) -> None:
+        """What each follower now sees differently, as liveliness events."""
+        events: list[tuple[PresenceHandler, str, bool]] = []
+        for (watcher, matches, handler), was in zip(list(self._watchers), before, strict=True):
+            now = self._seen(watcher)
+            events += [(handler, k, False) for k in sorted(was - now) if matches(k)]
+            events += [(handler, k, True) for k in sorted(now - was) if matches(k)]
+        if shuffle:
+            self.rng.shuffle(events)
+        self._queue.extend(events)
+
+    def follow_as(self, owner: MemoryTransport, key_expr: str, handler: PresenceHandler) -> _Closer:
+        entry = (owner, key_matcher(key_expr), handler)
+        self._watchers.append(entry)
+        self._queue.extend((handler, k, True) for k in sorted(self._seen(owner)) if entry[1](k))
+        return _Closer(lambda: self._watchers.remove(entry))
+
+    def token_as(self, owner: MemoryTransport, key: str) -> _Closer:
+        before = self._views()
+        self._holders.setdefault(key, []).append(owner)
+        self._announce(before)
+
+        def undeclare() -> None:
+            before = self._views()
+            self._holders[key].remove(owner)
+            if not self._holders[key]:
+                del self._holders[key]
+            self._announce(before)
+
+        return _Closer(undeclare)
+
+    def queryable_as(self, owner: MemoryTransport, key: str, answer: Answer) -> _Closer:
+        entry = (owner, key, answer)
+        self._answers.append(entry)
+        return _Closer(lambda: self._answers.remove(entry))
+
+    def get_as(self, asker: MemoryTransport, key: str, payload: bytes) -> list[bytes]:
+        return [
+            reply for owner, qkey, answer in list(self._answers)
+            if qkey == key and self.linked(owner, asker) for reply in answer(payload)
+        ]  # fmt: skip
+
+    def cut(self, transports: Iterable[MemoryTransport]) -> None:
+        before = self._views()
+        self.down.update(transports)
+        self._announce(before)
+
+    def mend(self, transports: Iterable[MemoryTransport]) -> None:
+        before = self._views()
+        self.down.difference_update(transports)
+        self._announce(before, shuffle=True)
 
 
 class FakeClock:
@@ -95,31 +239,87 @@ class MemorySwarm:
     swarm: str = "memory"
     hub: bool = True
     rate: float | None = None  # None: lockstep
-    deadline: float = 1.0
+    deadline: float = DEFAULT_DEADLINE
     checkpoints: bool = False  # the world checkpoints every tick (`restart_world` resumes from it)
     clock: FakeClock = field(default_factory=FakeClock)
+    seed: int = 0  # the order in which tokens come again after `mend`
 
     def __post_init__(self) -> None:
-        p, now = self.params, self.clock.now
-        self.bus = MemoryBus()
+        self.bus = LinkedBus(self.seed)
         self.keys = wire.Keys(self.swarm)
         self.records = Records()
         self.status = Lines()
         self.processes: dict[str, Process] = {}
-        self.monitor = MonitorLogic(p, self.keys, now, positions=True)
-        t = self.bus.transport()
-        log = Lines()
-        r = wire_monitor(self.monitor, t, log, self.records, self.status, self.swarm, self.clock)
-        self.processes["monitor"] = Process("monitor", r, t, log)
+        self.router = self.bus.transport()  # the router's token: the world follows it
+        self.router.token(self.keys.router_alive)
+        self.start_monitor()
         if self.hub:
-            self.hub_logic = HubLogic(p, self.keys, now)
-            t, log = self.bus.transport(), Lines()
-            self.processes["hub"] = Process("hub", wire_hub(self.hub_logic, t, log, self.clock), t, log)
+            self.start_hub()
         self.saved = LatestBytes()
         self.start_world()
         self.agents: dict[int, AgentLogic] = {}
-        for i in range(p.n_agents):
+        for i in range(self.params.n_agents):
             self.start_agent(i)
+
+    def start_monitor(self, restart: bool = False) -> None:
+        """The monitor's process (again, on the same log, after `stop("monitor")`)."""
+        resume = None
+        if restart:
+            lines = [json.dumps(r) for r in self.records.records]
+            resume = read_resume(lines, self.swarm, self.params)
+        self.monitor = MonitorLogic(self.params, self.keys, self.clock.now, positions=True, resume=resume)
+        t, log = self.bus.transport(), Lines()
+        r = wire_monitor(self.monitor, t, log, self.records, self.status, self.swarm, self.clock)
+        self.processes["monitor"] = Process("monitor", r, t, log)
+
+    def restart_monitor(self) -> None:
+        self.stop("monitor")
+        self.start_monitor(restart=True)
+
+    def start_hub(self) -> None:
+        """The hub's process (again, after `stop("hub")`)."""
+        self.hub_logic = HubLogic(self.params, self.keys, self.clock.now)
+        t, log = self.bus.transport(), Lines()
+        self.processes["hub"] = Process("hub", wire_hub(self.hub_logic, t, log, self.clock), t, log)
+
+    def cut(self, names: Iterable[str] | None = None) -> None:
+        """Links down: these processes' (None: every one, the router's token
+        too, as when the router dies)."""
+        chosen = self._links(names)
+        self.bus.cut(chosen)
+
+    def mend(self, names: Iterable[str] | None = None) -> None:
+        """Links up again (None: every one, the router's too)."""
+        self.bus.mend(self._links(names))
+
+    def _links(self, names: Iterable[str] | None) -> list[MemoryTransport]:
+        if names is None:
+            return [self.router, *(p.transport for p in self.processes.values())]
+        return [self.processes[n].transport for n in names]
+
+    def deliver(self, n: int) -> None:
+        """Exactly n more deliveries (fewer if the run ends first), moving the
+        clock only when nothing else is left: a fault then lands there."""
+        self.bus.budget = n
+        try:
+            self.run(until=lambda: self.bus.budget == 0 or self.processes["world"].stopped)
+        finally:
+            self.bus.budget = None
+
+    def advance(self, seconds: float) -> None:
+        """Run for `seconds` of the fake clock (however little happens)."""
+        end = self.clock.now + seconds
+        while not self.processes["world"].stopped:
+            if self.turn():
+                continue
+            wake = min(
+                (p.reactor.logic.wake_at() for p in self.processes.values() if not p.stopped),
+                default=math.inf,
+            )
+            if wake > end:
+                break
+            self.clock.now = max(self.clock.now, wake)
+        self.clock.now = max(self.clock.now, end)
 
     def start_world(self, resume: checkpoint.Checkpoint | None = None) -> None:
         """The world's process (again, from a checkpoint, after `stop("world")`)."""

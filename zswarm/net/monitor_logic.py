@@ -1,53 +1,15 @@
 """The monitor's process logic: the world's Tick facts, the runtime's
 Events and the counters in, records of the run's log and a status line out.
 
-The log is JSON Lines, one record per line, written and flushed as each
-comes (by the driver, `monitor_node`), so a crashed or killed run leaves
-every tick logged up to its end. Records:
-
-* ``{"event": "start", "swarm", "params", "time"}`` when the monitor starts
-  a run's log;
-* one tick record per world Tick, each tick exactly once and in order:
-  ``t``, ``wall`` (the monitor's receipt time), ``coverage`` (cov(m, t) per
-  target), running ``xi`` and ``theta``, ``alive`` (agents in the tick's
-  roster), ``engaged``, ``duration_ms``, ``late`` (ids whose command was
-  missing when the tick closed), ``mode``, ``dropped`` (refused messages:
-  {"world": {...}, "agents": {...}, "hub": {...}, "monitor": {...}} by
-  reason, only when any; `wire.Drops` says what ``partial`` counts),
-  ``filled`` (true when it came from the world's tick history, not live),
-  and with ``positions`` the ``ids`` and poses ``x``;
-* one event record per Event received and per event the monitor notices
-  itself (`gap`, `untrusted_tick`, `monitor_resume`): ``{"event": kind,
-  "t", "wall", "source", "subject", "detail"}`` in arrival order;
-* ``{"event": "end", "ticks", "xi", "theta", "late_ticks", "late_pct",
-  "dropped", "logged", "gaps", "missing", "untrusted"}`` after the world's
-  final tick; the monitor is then done (unless `keep_going`).
-
-Which ticks it trusts (`TickChain`): only the one that continues the
-sequence it has logged, t = last + 1, with running sums that add up (steps
-= t + 1, covered_sum and engaged_sum grown by exactly this tick's covered
-and engaged counts) and numbers that are possible (Xi and Theta in [0, 1],
-engaged the number of S set, late ids in the roster, the final tick at
-t = steps - 1 of the parameters). A tick further ahead waits (`pending`)
-while the monitor asks the world for the ticks in between (its tick
-history, asked again a few times when nobody answers: a monitor that has
-just connected may ask before its route to the world is in place); what
-the history cannot give is a `gap` (filled false), and the
-next tick is then checked against what can be known across it. A final
-tick is trusted only when it continues the sequence or follows a gap the
-world's history itself left (not one that merely timed out). Anything else
-is refused, counted by reason in the monitor's ``dropped`` counters, and,
-at most `UNTRUSTED_BURST` at once and one a second after that, recorded as
-an `untrusted_tick` event; it never ends the log and is never logged as a
-tick. A tick at an old t whose sums equal what was logged for it (a
-resumed world repeating ticks after its checkpoint) is counted as
-``repeat`` only: it says nothing new and nothing false.
-
-A monitor restarted on the same log (`read_resume`) carries on after the
-last tick logged: it records `monitor_resume` and asks the world's history
-for everything newer.
-
-It reads no clock and touches no network.
+This module owns the log's records (JSON Lines: a ``start`` record, each
+tick exactly once and in order, every Event received or noticed, an ``end``
+record), which ticks it trusts (`TickChain`: one that continues the
+sequence it has logged; one further ahead waits while the world's tick
+history is asked for those between), how many Events of each source it
+logs (`event_gate.EventGate`, said in ``events_dropped``) and a restarted
+monitor's resumption (`read_resume`). It reads no clock and touches no network (`monitor_node`
+wires it). docs/runtime.md, "Logs"; docs/faults.md, "Timeline and report"
+and "Which ticks the monitor logs".
 """
 
 from __future__ import annotations
@@ -57,12 +19,16 @@ import math
 from collections import Counter
 from collections.abc import Iterable
 from dataclasses import dataclass, field
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
-from zswarm.net import wire
+from zswarm import wire
 from zswarm.net.counters import SwarmRefusals
+from zswarm.net.event_gate import EVENT_BYTES, EventGate
 from zswarm.net.transport import LOG, Note, Out
 from zswarm.params import Params
+
+if TYPE_CHECKING:  # given in by the driver: a monitor without a key never loads it
+    from zswarm.security.attest import Verifier
 
 RECORD = "record"  # the key of the log's records (a file, not the network)
 STATUS = "status"  # the key of the status line (the terminal)
@@ -81,7 +47,13 @@ MAX_PENDING = 4096  # ticks held ahead of the sequence while a gap is being fill
 UNTRUSTED_BURST = 10  # untrusted_tick events recorded at once, then
 UNTRUSTED_PERIOD = 1.0  # one per this many seconds (the rest are counted only)
 KEEP_SUMS = 8192  # logged ticks whose sums are kept, to tell a repeat from a replay
+# Open mode: rival ticks (another tick of a t already logged that follows a
+# known tick too) kept as possible heads of the world's chain, for this many
+# ticks back and at most this many per tick.
+RIVAL_TICKS = 16
+RIVALS_PER_TICK = 4
 RESERVED_KINDS = frozenset({"start", "end"})  # the monitor's own records: no Event may pose as one
+SERVICES = ("world", "hub", "router")  # whose tokens it follows: their leaves and returns are events
 
 
 @dataclass(frozen=True, slots=True)
@@ -215,8 +187,16 @@ class TickChain:
 class MonitorLogic:
     def __init__(self, params: Params, keys: wire.Keys, now: float, *, positions: bool = False,
                  keep_going: bool = False, status_period: float | None = None,
-                 resume: Resume | None = None) -> None:  # fmt: skip
+                 resume: Resume | None = None, stall: float | None = None,
+                 verifier: Verifier | None = None) -> None:  # fmt: skip
+        """`stall`: seconds between two calls of `on_time` that mean this
+        process was stopped (its driver calls it at least every quarter of
+        a second), logged as `monitor_stall`; None: never (a fake clock)."""
         self.params = params
+        self.verifier = verifier  # the world's key: only ticks it signed are logged
+        self.stall = stall
+        self.turned = now  # the last on_time
+        self.services: dict[str, float | None] = {}  # a service seen -> when its token went (None: up)
         self.keys = keys
         self.positions = positions
         self.keep_going = keep_going
@@ -225,6 +205,7 @@ class MonitorLogic:
         self.clock_at = now  # monotonic time when...
         self.wall_offset = 0.0  # ...start() learns the wall time: wall = now + offset
         self.drops = wire.Drops()
+        self.gate = EventGate(params.n_agents)  # per-source bounds on the Events logged (event_gate)
         self.refusals = SwarmRefusals(keys, self.drops, "monitor")
         self.world_drops: dict[str, int] = {}
         self.resume = resume
@@ -239,6 +220,9 @@ class MonitorLogic:
         self.untrusted_at = now
         self.untrusted_quiet = 0  # untrusted ticks not recorded as events since the last one
         self.pending: dict[int, list[tuple[wire.Tick, bool]]] = {}  # t -> (tick, from history)
+        # t -> the sums of ticks of t that conflicted with the one logged but
+        # follow a known tick too: heads the world's chain may go on from.
+        self.rivals: dict[int, list[Sums]] = {}
         self.asking = False  # a history question is out
         self.history_deadline = math.inf
         self.attempt = 0  # of the question out or due again
@@ -291,6 +275,13 @@ class MonitorLogic:
             source = self.keys.event_source(key)
             if source == "monitor":
                 raise wire.WireError("id", "an Event on the monitor's key: the monitor publishes none")
+            if not self.gate.source_known(source):
+                raise wire.WireError(
+                    "id", f"an Event of {source}: the swarm's agents are 0..{self.params.n_agents - 1}"
+                )
+            if len(raw) > EVENT_BYTES:  # refused unread: counted by the gate, in its summary
+                self.gate.admit(source, len(raw), now)
+                return self._gate_summary(now)
             ev = wire.decode_event(raw, source)
             if ev.kind in RESERVED_KINDS:
                 raise wire.WireError(
@@ -299,12 +290,23 @@ class MonitorLogic:
         except wire.WireError as err:
             self.drops.add(err)
             return NOTHING
+        if not self.gate.admit(source, len(raw), now):
+            return self._gate_summary(now)
         fields = {"event": ev.kind, "t": ev.t if ev.t >= 0 else None, "wall": ev.wall, "source": ev.source,
                   "subject": ev.subject, "detail": ev.detail}  # fmt: skip
         return [(RECORD, Record(fields))]
 
-    def _untrusted(self, err: Untrusted, t: int, now: float) -> list[Out]:
-        """Count a refused tick; record it as an event unless too many came lately."""
+    def _gate_summary(self, now: float, final: bool = False) -> list[Out]:
+        """The `events_dropped` event of what the gate refused since its last, when due (or `final`)."""
+        due = self.gate.due()
+        if due is None or (now < due and not final):
+            return NOTHING
+        detail = self.gate.summary(now)
+        assert detail is not None
+        return [self._event(now, "events_dropped", self.chain.last.t + 1, "events", detail)]
+
+    def _untrusted(self, err: Untrusted, t: int, now: float, kind: str = "untrusted_tick") -> list[Out]:
+        """Count a refused tick; record it as an event (`kind`) unless too many came lately."""
         self.drops.add(wire.WireError(err.reason, str(err)))
         self.untrusted[err.reason] += 1
         if err.reason == "repeat":
@@ -321,7 +323,25 @@ class MonitorLogic:
         if self.untrusted_quiet:
             detail["unrecorded"] = self.untrusted_quiet  # refused since the last event, without one
             self.untrusted_quiet = 0
-        return [self._event(now, "untrusted_tick", t, "world", detail)]
+        return [self._event(now, kind, t, "world", detail)]
+
+    def on_service(self, key: str, present: bool, now: float) -> list[Out]:
+        """The world's, the hub's or the router's token: a leave (a kill, or a
+        freeze or cut past its lease) and a return are events, as an agent's are."""
+        name = key.rsplit("/", 2)[-2]
+        if self.done or name not in SERVICES:
+            return NOTHING
+        t = self.chain.last.t + 1  # noticed at the tick to come
+        known, gone = name in self.services, self.services.get(name)
+        if present:
+            self.services[name] = None
+            if not known or gone is None:
+                return NOTHING  # seen for the first time, or up already (a repeated token)
+            return [self._event(now, "service_join", t, name, {"down_s": round(now - gone, 3)})]
+        if not known or gone is not None:
+            return NOTHING  # never seen up, or gone already
+        self.services[name] = now
+        return [self._event(now, "service_leave", t, name, {})]
 
     # ------------------------------------------------------------- ticks
     def on_tick(self, key: str, raw: bytes, now: float) -> list[Out]:
@@ -372,30 +392,83 @@ class MonitorLogic:
     def _take_tick(self, tick: wire.Tick, now: float, filled: bool) -> list[Out]:
         if self.done:
             return NOTHING
+        if self.verifier is not None and not self.verifier.valid_tick(tick):
+            why = "without the world's signature" if not tick.proof else "with a signature not the world's"
+            return self._untrusted(Untrusted("signature", f"tick {tick.t} {why}"), tick.t, now)
         last = self.chain.last
         if tick.t <= last.t:
             if filled:
                 return NOTHING  # logged live meanwhile
-            return self._untrusted(self._old(tick), tick.t, now)
+            return self._old(tick, now)
         if tick.t > last.t + 1:
             return self._hold(tick, filled, now)
         out: list[Out] = []
         try:
-            self.chain.follows(tick)
+            self._follow(tick, now, out)
         except Untrusted as err:
             return self._untrusted(err, tick.t, now)
         self._log(tick, filled, now, out)
         self._drain(now, out)
         return out
 
-    def _old(self, tick: wire.Tick) -> Untrusted:
-        """A tick at or before the last logged: a harmless repeat or a replay."""
-        seen = self.logged_sums.get(tick.t)
+    def _follow(self, tick: wire.Tick, now: float, out: list[Out]) -> None:
+        """`tick` (of last + 1) continues the logged tick, or else a rival of
+        it, which then becomes the chain's head (and the logged one a rival):
+        a tick the monitor could not tell from the real one never stops the
+        real ones that follow. Untrusted if it continues neither."""
+        try:
+            self.chain.follows(tick)
+            return
+        except Untrusted as err:
+            refused = err
+        head = self.chain.last
+        for rival in self._known(head.t):
+            if rival == head:
+                continue
+            try:
+                TickChain(self.params, rival).follows(tick)
+            except Untrusted:
+                continue
+            self.chain.last = rival
+            why = f"tick {tick.t} follows the other tick {head.t}, not the one logged: logged, and followed"
+            out += self._untrusted(Untrusted("conflict", why), tick.t, now, "tick_conflict")
+            return
+        raise refused
+
+    def _old(self, tick: wire.Tick, now: float) -> list[Out]:
+        """A tick at or before the last logged: a harmless repeat, a conflict
+        (another tick of t that follows a known tick too: kept as a rival
+        head, and recorded) or a replay."""
+        t = tick.t
+        seen = self.logged_sums.get(t)
         if seen == (tick.covered_sum, tick.engaged_sum):
-            return Untrusted("repeat", f"tick {tick.t} again, as logged")
-        return Untrusted(
-            "replay", f"tick {tick.t} again, unlike the one logged (last logged {self.chain.last.t})"
-        )
+            return self._untrusted(Untrusted("repeat", f"tick {t} again, as logged"), t, now)
+        if t >= self.chain.last.t - RIVAL_TICKS and self._continues_known(tick):
+            rivals = self.rivals.setdefault(t, [])
+            sums = Sums(t, tick.covered_sum, tick.engaged_sum)
+            if sums not in rivals:
+                rivals.append(sums)
+                del rivals[:-RIVALS_PER_TICK]
+            why = (f"tick {t} again, unlike the one logged, but following a known tick too: the world's or a "
+                   "forger's; both kept")  # fmt: skip
+            return self._untrusted(Untrusted("conflict", why), t, now, "tick_conflict")
+        why = f"tick {t} again, unlike the one logged (last logged {self.chain.last.t})"
+        return self._untrusted(Untrusted("replay", why), t, now)
+
+    def _continues_known(self, tick: wire.Tick) -> bool:
+        """Whether `tick` follows a known tick of t - 1: the one logged or a rival of it."""
+        for head in [ORIGIN] if tick.t == 0 else self._known(tick.t - 1):
+            try:
+                TickChain(self.params, head).follows(tick)
+            except Untrusted:
+                continue
+            return True
+        return False
+
+    def _known(self, t: int) -> list[Sums]:
+        """The ticks of t the world's chain may go on from: the one logged, and its rivals."""
+        logged = self.logged_sums.get(t)
+        return ([Sums(t, *logged)] if logged is not None else []) + self.rivals.get(t, [])
 
     def _hold(self, tick: wire.Tick, filled: bool, now: float) -> list[Out]:
         """A tick ahead of the sequence: keep it, and ask the world for those in between."""
@@ -403,17 +476,29 @@ class MonitorLogic:
             self.chain.possible(tick)
         except Untrusted as err:
             return self._untrusted(err, tick.t, now)
+        out: list[Out] = []
+        if sum(map(len, self.pending.values())) >= MAX_PENDING:
+            # Full: the farthest ahead goes, unless it is this one. The world's
+            # own next ticks are the nearest, so ticks forged far ahead can
+            # never keep them out.
+            far = max(self.pending)
+            if far <= tick.t:
+                return self._untrusted(Untrusted("ahead", f"tick {tick.t}: too many ticks held ahead"),
+                                       tick.t, now)  # fmt: skip
+            for gone, _ in self.pending.pop(far):
+                out += self._untrusted(Untrusted("ahead", f"tick {gone.t}: too many ticks held ahead"),
+                                       gone.t, now)  # fmt: skip
         held = self.pending.setdefault(tick.t, [])
-        if len(held) >= 2 or sum(map(len, self.pending.values())) > MAX_PENDING:
-            if not held:
-                del self.pending[tick.t]
-            return self._untrusted(
-                Untrusted("ahead", f"tick {tick.t}: too many ticks held ahead"), tick.t, now
-            )
+        if len(held) >= 2:
+            # Two held already for this t: the newest replaces the older of
+            # them (a live stream keeps coming; a forger's burst ends).
+            gone, _ = held.pop(0)
+            out += self._untrusted(Untrusted("ahead", f"tick {gone.t}: a third tick of it held ahead"),
+                                   gone.t, now)  # fmt: skip
         held.append((tick, filled))
         if self.asking or self.retry_at < math.inf:
-            return NOTHING
-        return self._ask(self.chain.last.t + 1, tick.t - 1, now)
+            return out
+        return out + self._ask(self.chain.last.t + 1, tick.t - 1, now)
 
     def _ask(self, first: int, last: int, now: float, attempt: int = 0) -> list[Out]:
         self.asking, self.held, self.filled = True, None, []
@@ -504,10 +589,10 @@ class MonitorLogic:
                 return
             for tick, filled in self.pending.pop(first_t):
                 if tick.t <= self.chain.last.t:  # another tick for this t was logged first
-                    out += self._untrusted(self._old(tick), tick.t, now)
+                    out += self._old(tick, now)
                     continue
                 try:
-                    self.chain.follows(tick)
+                    self._follow(tick, now, out)
                 except Untrusted as err:
                     out += self._untrusted(err, tick.t, now)
                     continue
@@ -523,6 +608,8 @@ class MonitorLogic:
         p = self.params
         self.chain.advance(tick)
         self.logged_sums[tick.t] = (tick.covered_sum, tick.engaged_sum)
+        if self.rivals and min(self.rivals) < tick.t - RIVAL_TICKS:
+            self.rivals = {t: r for t, r in self.rivals.items() if t >= tick.t - RIVAL_TICKS}
         if len(self.logged_sums) > KEEP_SUMS:
             self.logged_sums.pop(next(iter(self.logged_sums)))
         if filled:
@@ -563,13 +650,23 @@ class MonitorLogic:
         self.final = True
         self._filled_event(now, out)
         self.asking, self.history_deadline, self.retry_at, self.pending = False, math.inf, math.inf, {}
+        out += self._gate_summary(now, final=True)
         out.append((RECORD, Record({
             "event": "end", "ticks": steps, "xi": last.covered_sum / (steps * p.n_targets),
             "theta": last.engaged_sum / (steps * p.n_agents),
             "late_ticks": self.late_ticks, "late_pct": 100.0 * self.late_ticks / max(self.ticks, 1),
             "dropped": self.dropped(), "logged": self.ticks, "gaps": [list(g) for g in self.gaps],
             "missing": sum(b - a + 1 for a, b in self.gaps), "untrusted": dict(self.untrusted),
+            "events_dropped": self.gate.totals(),
         })))  # fmt: skip
+        # On the wire too: a world that waits for a monitor at its end is done.
+        detail: dict[str, int | float | str | bool] = {"ticks": steps, "logged": self.ticks}
+        out.append(
+            (
+                self.keys.event("monitor"),
+                wire.Event(last.t, self.wall(now), "monitor", "log_end", "monitor", detail),
+            )
+        )
         if self.status_period is not None:
             out.append((STATUS, Note(self.status())))
 
@@ -584,12 +681,18 @@ class MonitorLogic:
         if self.resume_ask is not None:
             return -math.inf
         status = self.next_status if self.status_period is not None else math.inf
-        return min(status, self.history_deadline, self.retry_at)
+        summary = self.gate.due()
+        return min(status, self.history_deadline, self.retry_at, math.inf if summary is None else summary)
 
     def on_time(self, now: float) -> list[Out]:
         if self.done:
             return NOTHING
         out: list[Out] = []
+        if self.stall is not None and now - self.turned >= self.stall:  # stopped (SIGSTOP), now going again
+            stalled = {"seconds": round(now - self.turned, 3)}
+            out.append(self._event(now, "monitor_stall", self.chain.last.t + 1, "monitor", stalled))
+        self.turned = now
+        out += self._gate_summary(now)
         if self.resume_ask is not None:
             first, last = self.resume_ask
             self.resume_ask = None

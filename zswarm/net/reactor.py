@@ -2,28 +2,12 @@
 lock, and what it returns is published after the lock is released.
 
 This module owns how a process's logic (`agent_logic`, `hub_logic`,
-`world_logic`, `monitor_logic`) meets its transport and the clock. A logic
-is a plain object whose methods take a message (or a liveliness event) and
-the current time and return what to publish (`transport.Out`); it reads no
-clock and touches no network. The `Reactor`:
-
-* turns each subscription into a handler that, on the thread that delivered
-  the sample (Zenoh's, in a direct callback), takes the lock, reads the
-  clock, calls the logic, releases the lock and only then publishes what
-  the logic returned. A put with blocking congestion control can wait for
-  Zenoh's thread to drain its queue, so it is never made while holding a
-  lock that Zenoh's thread may need;
-* keeps the clock on the main thread (`serve`): it sleeps until the time
-  the logic asks to be woken at (`wake_at`), a callback that needs it
-  earlier, or a failure, and then calls `on_time`;
-* hands what a callback raises to the main thread, which raises it (Zenoh
-  would only log it), so a bug ends the process instead of hanging it.
-
-Publishers are declared before any subscription, so a handler can publish
-as soon as it runs. Outputs of two threads may reach the network in either
-order; every message carries its tick, and receivers keep the newest.
-`turn` is one step of the main thread without waiting: the in-memory
-swarm drives every process with it.
+`world_logic`, `monitor_logic`) meets its transport and the clock: the
+handlers, on the thread that delivered the sample; the main thread's clock
+(`serve`, which calls `on_time` at the logic's `wake_at`); and a callback's
+exception, raised on the main thread. `turn` is one step of the main thread
+without waiting: the in-memory swarm drives every process with it.
+docs/runtime.md, "The reading model".
 """
 
 from __future__ import annotations
@@ -34,6 +18,7 @@ import time
 from collections.abc import Callable, Sequence
 from typing import Protocol, TypeVar
 
+from zswarm.net import signals
 from zswarm.net.transport import LOG, Handler, Out, PresenceHandler, Publisher, QoS, Transport
 
 POLL = 0.25  # seconds: by default the main thread looks at its parent this often at least
@@ -169,7 +154,7 @@ class Reactor:
                 until = min(self.logic.wake_at(), now + poll)
                 if until > now and not self.logic.done:
                     self._waits_until = until
-                    self._cond.wait(until - now)
+                    signals.wait(self._cond, until - now)
                     self._waits_until = math.inf
                 elif self.logic.done:
-                    self._cond.wait(poll)  # for the last outputs of a callback
+                    signals.wait(self._cond, poll)  # for the last outputs of a callback

@@ -3,7 +3,8 @@
 This module owns the router process: a session in router mode listening on
 the given endpoints, a liveliness token under the swarm, and a clean close on
 SIGINT/SIGTERM. It prints one line ``ready <endpoint> ...`` on stdout once it
-listens, which `zswarm up` and the tests wait for.
+listens, which `zswarm up` and the tests wait for. docs/runtime.md,
+"Processes and keys".
 """
 
 from __future__ import annotations
@@ -13,8 +14,8 @@ import time
 
 import zenoh
 
-from zswarm.launch.node import with_plan
-from zswarm.net import lifecycle, wire, zconfig
+from zswarm import wire
+from zswarm.net import lifecycle, zconfig
 from zswarm.params import StartError
 
 
@@ -23,7 +24,6 @@ def configure(parser: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    args = with_plan(args, "router", configure)
     zconfig.check_zenoh_arguments(args, mode="router")
     keys = wire.Keys(args.swarm)
     listen = args.listen or [zconfig.DEFAULT_ENDPOINT]

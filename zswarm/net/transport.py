@@ -1,29 +1,27 @@
 """The transport seam: what a process needs of the network, and an in-memory bus.
 
-A process of the runtime uses seven operations of its transport: publish on
-a key, subscribe to a key expression, hold a liveliness token, follow the
-tokens under a key expression (the present ones first), tell the
-transport which concrete keys a wildcard subscription will receive on (a
-hint it may ignore), answer queries on a key (a queryable) and ask one (a
-get, which waits for every reply). `zenoh_transport.ZenohTransport` is the real one;
-`MemoryBus` below wires several processes inside one Python process, for
-tests and for the in-memory swarm.
-
-This module also names what a process's logic returns: a list of `Out`, a
-key and a message to publish on it, in order. The key `LOG` is not on the
-network: its messages are lines for the process's own log.
-
-It knows nothing of Zenoh, of the strategy or of any one process.
+`Transport` names the seven operations a process uses (publish, subscribe,
+a liveliness token, following tokens, `expect`, a queryable, a get);
+`zenoh_transport.ZenohTransport` is the real one, `MemoryBus` wires several
+processes inside one Python process and `ThreadedBus` does so for processes
+that run in threads. It also names what a logic returns: a list of `Out`
+(a key and a message, in order); the key `LOG` is not on the network. It
+knows nothing of Zenoh, of the strategy or of any one process.
+docs/runtime.md, "The transport seam"; docs/api.md, "The transport seam".
 """
 
 from __future__ import annotations
 
 import enum
 import re
+import threading
 from collections import deque
 from collections.abc import Callable, Iterable
 from dataclasses import dataclass
-from typing import Protocol
+from typing import TYPE_CHECKING, Protocol
+
+if TYPE_CHECKING:
+    import argparse
 
 
 class QoS(enum.Enum):
@@ -112,6 +110,15 @@ class Transport(Protocol):
     def close(self) -> None:
         """Undeclare everything this transport declared, then disconnect."""
         ...
+
+
+class TransportFactory(Protocol):
+    """What opens a process's transport, given the process's parsed flags,
+    its name ("agent 3", "world") and the Zenoh mode it asks for (None, or
+    "router" for `zswarm router`). A process shell (`lifecycle.run_process`)
+    calls it once, and closes what it returns when the process ends."""
+
+    def __call__(self, args: argparse.Namespace, name: str, mode: str | None) -> Transport: ...
 
 
 # ---------------------------------------------------------------- in memory
@@ -282,3 +289,96 @@ class MemoryTransport:
             closer.close()
         self._held.clear()
         self.closed = True
+
+
+class ThreadedBus(MemoryBus):
+    """A `MemoryBus` that delivers on a thread of its own, as Zenoh delivers
+    on its threads: for processes whose main thread serves
+    (`Reactor.serve`), such as the process shells run in threads of one
+    Python process (`lifecycle.run_process` with a transport factory).
+
+    Deliveries keep their order; a handler runs on the bus's thread, never
+    under the bus's lock. `start` starts the thread, `close` stops it once
+    every queued delivery is made; `pump` is not for this bus.
+    """
+
+    def __init__(self) -> None:
+        super().__init__()
+        self._lock = threading.RLock()
+        self._wake = threading.Condition(self._lock)
+        self._thread: threading.Thread | None = None
+        self._stopping = False
+        self.failure: BaseException | None = None  # what a handler raised, which stops the bus
+
+    def start(self) -> ThreadedBus:
+        with self._lock:
+            if self._thread is not None:
+                raise RuntimeError("the bus's thread is already started")
+            self._thread = threading.Thread(target=self._deliver, name="threaded-bus", daemon=True)
+        self._thread.start()
+        return self
+
+    def close(self, timeout: float = 5.0) -> None:
+        """Make what is queued, then stop the thread (at most `timeout` seconds)."""
+        with self._lock:
+            self._stopping = True
+            self._wake.notify()
+        if self._thread is not None:
+            self._thread.join(timeout)
+
+    def pump(self, limit: int = 10_000_000) -> int:
+        raise RuntimeError("a ThreadedBus delivers on its own thread: start() it instead of pumping")
+
+    def _deliver(self) -> None:
+        while True:
+            with self._lock:
+                while not self._queue and not self._stopping:
+                    self._wake.wait()
+                if not self._queue:
+                    return
+                handler, key, payload = self._queue.popleft()
+            try:
+                handler(key, payload)
+            except BaseException as exc:  # a handler's bug: kept, and nothing more is delivered
+                self.failure = exc
+                return
+
+    def _locked(self, closer: _Closer) -> _Closer:
+        def close() -> None:
+            with self._lock:
+                closer.close()
+                self._wake.notify()
+
+        return _Closer(close)
+
+    def _put(self, origin: MemoryTransport, key: str, payload: bytes) -> None:
+        with self._lock:
+            super()._put(origin, key, payload)
+            self._wake.notify()
+
+    def _subscribe(
+        self, owner: MemoryTransport, key_expr: str, handler: Handler, remote_only: bool
+    ) -> _Closer:
+        with self._lock:
+            return self._locked(super()._subscribe(owner, key_expr, handler, remote_only))
+
+    def _follow(self, key_expr: str, handler: PresenceHandler) -> _Closer:
+        with self._lock:
+            closer = self._locked(super()._follow(key_expr, handler))
+            self._wake.notify()
+            return closer
+
+    def _token(self, key: str) -> _Closer:
+        with self._lock:
+            closer = self._locked(super()._token(key))
+            self._wake.notify()
+            return closer
+
+    def _queryable(self, key: str, answer: Answer) -> _Closer:
+        with self._lock:
+            return self._locked(super()._queryable(key, answer))
+
+    def _get(self, key: str, payload: bytes) -> list[bytes]:
+        with self._lock:
+            answers = [answer for qkey, answer in self._queryables if qkey == key]
+        return [reply for answer in answers for reply in answer(payload)]  # outside the lock, as a query

@@ -2,97 +2,13 @@
 late commands and the per-tick facts, around `split.WorldStep`.
 
 It reads no clock and touches no network (`world_node` wires it): each
-method takes the time, and `wake_at` says when `on_time` must run next.
-Every tick opens and closes in `on_time`, on the main thread: a tick's step
-and its N + 2 publications are the heaviest work of the runtime, and
-nothing put from Zenoh's own thread leaves before its callback returns.
-A command or a departure that completes the barrier only asks to be woken
-at once.
-
-Membership: the roster of tick t is the set of agents whose token is alive
-when the tick opens. An agent whose token appears joins at the next tick
-(with the initial memory, at the pose the world kept for its id); one whose
-token disappears leaves the roster and, mid-tick, the barrier.
-
-Start: the first tick opens once `wait_agents` agents (default all N), and
-a monitor if asked, are alive, or `start_timeout` seconds after the logic
-began, with those present.
-
-Clock modes:
-* lockstep (default): send Obs(t) to the roster, wait until every roster
-  agent still alive has sent Cmd(t) or `deadline` passes, then step. A
-  command that misses its tick is late: its agent moves with zero velocity
-  that tick, and the command is counted (`late_cmd`) and discarded. `pace`
-  optionally caps the tick rate. A tick's facts are published after the
-  next tick's Obs, so that encoding them overlaps the agents' work.
-* real-time (`rate`): ticks close on a fixed schedule (`Schedule`). Obs(t)
-  carries wait 0: each agent decides at once, on the newest states it holds
-  (normally those of tick t - 1), so a command's path is one message to the
-  agent and one back. At each close the newest command of each agent not
-  applied yet is applied (a command for t that arrives after tick t closed
-  applies at the next tick; one older than the last applied never); an
-  agent with none moves with zero velocity. A tick at which some roster
-  agent's Cmd(t) had not arrived is late; the Tick facts list those agents.
-
-Roster(t).wait is how long the hub may wait for the tick's states before it
-publishes the bundle: in lockstep 0.8 of the agents' wait (they still need
-time to decide), in real time half a period (the bundle must be out before
-the next tick's Obs, when agents use it).
-
-Planned membership (lockstep, `members`: the outages `zswarm up` derives
-from its fault plan with the simulator's code, `faults.plan.timed_faults`):
-the roster of tick t is the agents alive that the plan has in the arena at
-t, so none is admitted before its return tick. Before it opens a tick at
-which the plan's membership changes (tick 0 too, when someone is out from
-it), the world holds,
-with no deadline, until the agents due to leave have left (their token
-went since they were last in a roster) and those due in are alive; it
-publishes the closed tick's facts first, which is what tells `up` to fire
-the tick's faults. A hold that lasts HOLD_WAIT seconds ends with an error
-(a log line and a hold_timeout event) and the tick opens with those
-present: the run is then no longer the plan's.
-
-End: after the final tick the world waits for the monitor (if one is alive)
-to log it and leave, at most END_WAIT seconds; then it is done.
-
-Events (`wire.Event` on the world's event key, for the monitor's timeline):
-agent_leave and agent_join as tokens go and come, partial_tick when a tick
-closes without some roster agent's command (detail: how many), world_resume
-when it resumes from a checkpoint (detail: its tick, how long the world was
-down and, in lockstep, whether the run is still exact), readmit when agents are admitted again
-after the router came back, hold_timeout when the plan's membership was not
-met in time (detail: the agents still to leave and to come).
-
-Checkpoints (with `checkpoints`): at every tick's close, before the next
-tick's Obs, a `checkpoint.Checkpoint` on the key CHECKPOINT. Resumed from
-one (`resume`), the world starts at the checkpoint's tick as soon as the
-agents of its last roster (and a monitor if asked) are alive, at most
-RESUME_WAIT seconds; it first publishes the closed tick's Tick if it was
-not out yet, then Obs(t) again. Agents that already handled Obs(t) send
-their State(t) and Cmd(t) again (`agent_logic`), so a lockstep run goes on
-as if the world had never stopped, unless the world was down for longer
-than anyone waits for a tick's states (STATES_WAIT_LOCKSTEP of the
-deadline, from the checkpoint's close): an agent that got Obs(t) before the
-world stopped may then have decided tick t without the states of agents
-that did not, and world_resume says the run may differ from tick t on.
-
-Hardware mode (`hardware`, docs/hardware.md): the world is only a
-virtual-target server. Each agent drives its own body and reports its pose
-(`wire.Pose`); the world moves nobody. An agent is in the arena once its
-token is alive and its pose is known. A tick opens with each agent's newest
-reported pose (the targets see those, and each Obs carries the agent's own
-and the targets within rho of it), and a roster agent's part of tick t ends
-with its Pose of tick t + 1 (lockstep: the barrier; real time: the newest
-applies), which carries the S it reported; the Tick facts hold the reported
-poses. `targets_at` places the targets at given points at the start (the
-robot experiment's start out of the robots' reach).
-
-Router loss: while the router's token is gone (it was seen once), the world
-is cut off: agents' departures then are the router's, not theirs, so a tick
-open at that moment stays open (no deadline, no barrier) and no new one
-opens. When the router's token is back the world waits for the agents of
-the open tick's roster, at most READMIT_WAIT seconds, sends that tick's
-Obs again (agents answer as to a resumed world) and publishes readmit.
+method takes the time, and `wake_at` says when `on_time` must run next;
+every tick opens and closes in `on_time`, on the main thread. It also owns
+the planned membership (`PlannedRoster`), the checkpoints, the router's
+loss and hardware mode's virtual-target server. The rules are in
+docs/runtime.md, "Membership and clocks", "The reading model" and "Faults
+the runtime survives"; docs/faults.md, "What is exact in lockstep" and
+"Faults between ticks"; docs/hardware.md, "One tick in hardware mode".
 """
 
 from __future__ import annotations
@@ -105,12 +21,14 @@ from typing import Any
 
 import numpy as np
 
+from zswarm import wire
 from zswarm.core.membership import Membership
 from zswarm.core.step import StepFacts, Tally
-from zswarm.net import wire
 from zswarm.net.checkpoint import CHECKPOINT, Checkpoint
+from zswarm.net.gather import overslept
 from zswarm.net.split import WorldStep
 from zswarm.net.transport import LOG, Encoded, Note, Out
+from zswarm.net.writers import SecondWriters
 from zswarm.params import Params
 from zswarm.security.attest import Signer
 
@@ -124,13 +42,29 @@ HUB_WAIT_LOCKSTEP = 0.8
 # states; agents use the bundle at the next tick.
 HUB_WAIT_REALTIME = 0.5
 END_WAIT = 2.0  # seconds, after the final tick, for the monitor to log it and leave
+MONITOR_RETURN_WAIT = 10.0  # seconds, after the final tick, for a monitor to come back (`wait_monitor`)
 RESUME_WAIT = 5.0  # seconds a resumed world waits for the agents of its last roster
 # Lockstep: the shortest time anyone waits for a tick's states (the hub's),
 # as a fraction of the deadline. A world down for longer may have left some
 # deciding its tick without them.
 STATES_WAIT_LOCKSTEP = HUB_WAIT_LOCKSTEP * AGENT_WAIT_LOCKSTEP
 RESUME_MARGIN = 0.05  # seconds, of that wait, left for the resent Obs and the states to travel
-READMIT_WAIT = 5.0  # seconds, after the router is back, for the open tick's agents to return
+READMIT_WAIT = 5.0  # seconds, after the router is back, for the agents alive before the cut to return
+# Lockstep: the default --deadline, the freeze timeout. Nobody waits for a
+# departure by timer (tokens say it: a killed process within milliseconds,
+# a frozen or cut-off one within a lease), so the deadline only bounds a
+# tick whose agent is alive by its token but does not answer.
+DEFAULT_DEADLINE = 10.0
+# Lockstep: an open tick still waiting this long after its Obs went out
+# sends them again (to every agent of its roster), doubling up to
+# RESEND_MAX: whatever was lost (to a hub that died, a router that
+# restarted) comes again. Resending changes nothing but the time.
+RESEND_AFTER = 2.0
+RESEND_MAX = 8.0
+# Lockstep: after the hub's token leaves, the open tick's Obs again this
+# soon (then doubling): the agents read each other directly from then on,
+# and need the States that went to the hub.
+HUB_RESEND = 0.1
 HOLD_WAIT = 30.0  # seconds a tick waits for the plan's membership, then opens with an error
 # After an agent's token leaves the world acts on it only this much later:
 # when the router dies, its token and every agent's leave in one burst, in
@@ -144,9 +78,10 @@ def _ids(ids: Sequence[int]) -> str:
     return ",".join(map(str, ids))
 
 
-def _awaited(leaving: Sequence[int], coming: Sequence[int]) -> str:
+def _awaited(leaving: Sequence[int], coming: Sequence[int], faults: Sequence[str] = ()) -> str:
     parts = [f"agent(s) {_ids(leaving)} to leave"] if leaving else []
     parts += [f"agent(s) {_ids(coming)} to come"] if coming else []
+    parts += [f"fault(s) {', '.join(faults)} to be applied"] if faults else []
     return " and ".join(parts) or "nothing"
 
 
@@ -229,12 +164,12 @@ class PlannedRoster:
         self.gone: set[int] = set(range(n))
         self.changes = {s for _, s, _ in members.outages} | {e for *_, e in members.outages if e is not None}
 
-    def _planned(self, t: int) -> set[int]:
+    def planned(self, t: int) -> set[int]:
         return {int(i) for i in np.flatnonzero(self.members.alive(t))} if t >= 0 else set()
 
     def roster(self, t: int, present: set[int]) -> list[int]:
         """Tick t's roster: those present whom the plan has in the arena."""
-        return sorted(present & self._planned(t))
+        return sorted(present & self.planned(t))
 
     def left(self, i: int) -> None:
         self.gone.add(i)
@@ -248,8 +183,8 @@ class PlannedRoster:
         (nobody was in before it)."""
         if t not in self.changes:  # tick 0 is one when someone is out from it
             return [], []
-        now = self._planned(t)
-        before = set() if first else self._planned(t - 1)
+        now = self.planned(t)
+        before = set() if first else self.planned(t - 1)
         leaving = sorted(i for i in before - now if i not in self.gone)
         coming = sorted((now - before) - present)
         return leaving, coming
@@ -265,12 +200,15 @@ class Phase(enum.Enum):
 class WorldLogic:
     def __init__(
         self, params: Params, keys: wire.Keys, now: float, *, rate: float | None = None,
-        deadline: float = 1.0, pace: float | None = None, wait_agents: int | None = None,
+        deadline: float = DEFAULT_DEADLINE, pace: float | None = None, wait_agents: int | None = None,
         wait_monitor: bool = False, start_timeout: float = 60.0, wall_offset: float = 0.0,
         checkpoints: bool = False, fingerprint: str = "", resume: Checkpoint | None = None,
         hardware: bool = False, targets_at: Sequence[tuple[float, float]] | None = None,
         signer: Signer | None = None, members: Membership | None = None,
+        holds: Sequence[tuple[int, str, str]] = (), lease: float = 1.0, authenticated: bool = False,
     ) -> None:  # fmt: skip
+        """`authenticated`: every process logs in (as AgentLogic's); else a
+        second writer of an agent's Cmd is named (`writers.SecondWriters`)."""
         self.params = params
         self.signer = signer  # attests every sighting it reports (zswarm.security.attest)
         self.keys = keys
@@ -281,11 +219,24 @@ class WorldLogic:
         self.wall_offset = wall_offset  # Unix time minus the logic's clock, for Event.wall
         self.checkpoints, self.fingerprint = checkpoints, fingerprint
         self.event_key = keys.event("world")
+        self.writers = None if authenticated else SecondWriters("world", self.event_key, wall_offset)
         self.rate, self.deadline, self.pace = rate, deadline, pace
         self.lockstep = rate is None
         if members is not None and (not self.lockstep or hardware or members.n_agents != params.n_agents):
             raise ValueError("a planned membership needs a lockstep world of as many agents (not real time)")
         self.planned = PlannedRoster(members) if members is not None else None
+        # Planned faults on services, by the tick they land before: the origins
+        # of those up has not said are applied yet; and which are on the
+        # router or the world itself (a readmit stands for them).
+        self.fault_holds: dict[int, set[str]] = {}
+        self.cutting: set[str] = set()
+        for t, origin, subject in holds:
+            if resume is None or t > resume.t:
+                self.fault_holds.setdefault(t, set()).add(origin)
+            if subject in ("router", "world"):
+                self.cutting.add(origin)
+        self.faults_applied: set[str] = set()  # origins of the faults up said it applied
+        self.lease = lease  # seconds: how long a stopped process's token may outlive it
         self.holding = False  # the next tick waits for the plan's membership
         self.hold_deadline = math.inf
         # A new run's first tick waits for everyone the plan has in; a resumed
@@ -303,7 +254,10 @@ class WorldLogic:
         self.late_ticks = 0
         self.late_cmds = 0  # lockstep: commands that missed their tick (discarded)
         self.started = self.ended = math.nan
+        self.run_started_wall = math.nan  # Unix time the run's first tick opened, across world restarts
         self.end_deadline = math.inf
+        self.monitor_done = False  # a monitor said it logged the end (`log_end`)
+        self.final: wire.Tick | None = None  # the final tick's facts, once closed
         self.obs_keys = [keys.obs(i) for i in range(params.n_agents)]
         # The open tick
         self.open = False
@@ -321,6 +275,14 @@ class WorldLogic:
         self.fresh: set[int] = set()  # real time: agents whose command of the open tick came
         self.settle_until = -math.inf  # a departure was seen: no tick closes or opens before then
         self.departed: dict[int, float] = {}  # agent -> when its token left, in the open tick
+        self.left_at: dict[int, float] = {}  # agent -> when its token last left
+        self.expected: tuple[
+            int, ...
+        ] = ()  # lockstep: the roster of the open tick's Obs (whose states count)
+        self.unannounced: set[int] = set()  # lockstep: left the open tick, not yet taken out of its roster
+        self.resend_at = math.inf  # lockstep: the open tick's Obs go out again then
+        self.resend_gap = RESEND_AFTER
+        self.before_cut: set[int] = set()  # the agents alive before the router was lost
         self.router_seen = False  # a router's token was seen: its loss means being cut off
         self.cut_off = False  # the router's token is gone: hold everything
         self.readmit_deadline = math.inf  # the router is back: resend the open tick then at the latest
@@ -337,6 +299,7 @@ class WorldLogic:
         step.previous = frozenset(cp.previous)
         step.roster = cp.previous
         self.late_ticks, self.late_cmds = cp.late_ticks, cp.late_cmds
+        self.run_started_wall = cp.started_wall
         self.want_agents = min(self.want_agents, len(cp.previous))
         self.start_deadline = now + min(start_timeout, RESUME_WAIT)
 
@@ -363,14 +326,19 @@ class WorldLogic:
             self.alive.add(i)
         else:
             self.alive.discard(i)
-            if self.planned is not None:
-                self.planned.left(i)
             if self.hardware:  # its pose is news again when it returns
                 self._hardware_step().reported.pop(i, None)
-            if not self.cut_off and self.phase is Phase.RUNNING:
+            if self.cut_off:
+                return NOTHING  # the router's doing: the readmit says who is back
+            self.left_at[i] = now
+            if self.planned is not None:
+                self.planned.left(i)
+            if self.phase is Phase.RUNNING:
                 if i in self.waiting:
                     self.waiting.discard(i)  # left mid-tick: the barrier lets it go
                     self.departed[i] = now
+                    if self.lockstep:
+                        self.unannounced.add(i)  # and the roster the others wait on, once settled
                 if self.router_seen:  # no router, no burst to wait for
                     self.settle_until = now + SETTLE
         if self.cut_off or self.readmit_deadline < math.inf:
@@ -389,9 +357,41 @@ class WorldLogic:
             return NOTHING
         self.cut_off = True
         self.readmit_deadline = math.inf
-        # Departures of the same burst were the router's: back into the barrier.
-        self.waiting |= {i for i, when in self.departed.items() if when >= now - SETTLE}
+        # Departures of the same burst were the router's: back into the
+        # barrier, and among those to come back.
+        burst = {i for i, when in self.left_at.items() if when >= now - SETTLE}
+        self.waiting |= {i for i in burst if i in self.departed}
+        self.unannounced -= burst
+        if self.planned is not None:
+            self.planned.gone -= burst
+        self.before_cut |= self.alive | burst
         return [(LOG, Note(f"the router is gone at tick {self.step.t}: holding the run"))]
+
+    def on_hub(self, key: str, present: bool, now: float) -> list[Out]:
+        """The hub's token. A hub that comes mid-tick (restarted) gets the open
+        tick's Roster (agents send it their States when its token comes); when
+        it leaves, the waiting agents get their Obs again soon, then as
+        RESEND_AFTER says: reading each other directly now, they need the
+        States that went to the hub."""
+        if not (self.lockstep and self.open and self.phase is Phase.RUNNING) or self.cut_off:
+            return NOTHING
+        if present:
+            return [(self.keys.roster, self.roster_msg)]
+        if self.waiting:
+            self.resend_at, self.resend_gap = min(self.resend_at, now + HUB_RESEND), HUB_RESEND
+        return NOTHING
+
+    def on_up_event(self, key: str, raw: bytes, now: float) -> list[Out]:
+        """An Event of `up`: a fault it applied (a hold for a planned fault on a service ends)."""
+        try:
+            ev = wire.decode_event(raw, "up")
+        except wire.WireError as err:
+            self.drops.add(err)
+            return NOTHING
+        origin = ev.detail.get("origin")
+        if ev.kind.startswith("fault_") and isinstance(origin, str):
+            self.faults_applied.add(origin)
+        return NOTHING
 
     def _event(self, kind: str, subject: str, now: float, **detail: int | float | str | bool) -> Out:
         t = self.step.t if self.phase is not Phase.WAITING else -1
@@ -400,7 +400,32 @@ class WorldLogic:
 
     def on_monitor(self, key: str, present: bool, now: float) -> list[Out]:
         self.monitors += 1 if present else -1
+        if present and self.phase is Phase.ENDING and self.final is not None:
+            # Back at the end (restarted, or cut off): the final Tick again
+            # tells it how far the run went, and it fills its gap from the
+            # tick history meanwhile.
+            self.end_deadline = max(self.end_deadline, now + 3 * END_WAIT)
+            return [(self.keys.tick, self.final)]
         return NOTHING
+
+    def on_monitor_event(self, key: str, raw: bytes, now: float) -> list[Out]:
+        """A monitor's Event: `log_end` says it logged the final tick."""
+        try:
+            ev = wire.decode_event(raw, "monitor")
+        except wire.WireError as err:
+            self.drops.add(err)
+            return NOTHING
+        if ev.kind == "log_end":
+            self.monitor_done = True
+        return NOTHING
+
+    def _awaits_monitor(self) -> bool:
+        """At the end: a monitor is still to log the final tick (it is alive, or
+        with `wait_monitor` may come back: a token gone at the end may be a
+        monitor frozen or cut off, not one that logged the end and left)."""
+        if self.monitor_done:
+            return False
+        return self.want_monitor or self.monitors > 0
 
     def on_cmd(self, key: str, raw: bytes, now: float) -> list[Out]:
         try:
@@ -408,12 +433,13 @@ class WorldLogic:
         except wire.WireError as err:
             self.drops.add(err)
             return NOTHING
+        said = self.writers.check(f"agent/{c.id}", "Cmd", c.t, (c.v, c.s), now) if self.writers else NOTHING
         if not self.open:
             if self.phase is Phase.RUNNING and self.lockstep and c.t < self.step.t:
                 self.late_cmds += 1  # between paced ticks: its tick has closed
-            return NOTHING
+            return said
         self._take(c, count_late=True)
-        return NOTHING
+        return said
 
     def on_pose(self, key: str, raw: bytes, now: float) -> list[Out]:
         """Hardware mode: an agent's pose; Pose(t + 1) ends its part of tick t."""
@@ -472,14 +498,16 @@ class WorldLogic:
         if phase is Phase.WAITING:
             return -math.inf if self.ready_to_start() else self.start_deadline
         if phase is Phase.ENDING:
-            return self.end_deadline if self.monitors > 0 else -math.inf
+            return self.end_deadline if self._awaits_monitor() else -math.inf
         return -math.inf
 
     def _wake_running(self) -> float:
         if not self.lockstep:
             return self.closes
         if self.open:
-            return self.tick_deadline if self.waiting else -math.inf
+            if not self.waiting or self.unannounced:
+                return -math.inf  # (after SETTLE: on_time waits for it)
+            return min(self.tick_deadline, self.resend_at)
         if self.holding:
             return -math.inf if self._hold_over() else self.hold_deadline
         return self.next_open
@@ -497,7 +525,7 @@ class WorldLogic:
         if phase is Phase.WAITING:
             if self.ready_to_start() or now >= self.start_deadline:
                 return self._start(now)
-        elif phase is Phase.ENDING and (self.monitors <= 0 or now >= self.end_deadline):
+        elif phase is Phase.ENDING and (not self._awaits_monitor() or now >= self.end_deadline):
             self.phase = Phase.DONE
         return NOTHING
 
@@ -511,6 +539,8 @@ class WorldLogic:
     def _start(self, now: float) -> list[Out]:
         self.phase = Phase.RUNNING
         self.started = now
+        if self.resumed is None:  # a fresh run; a resumed one keeps its first instance's
+            self.run_started_wall = now + self.wall_offset
         note = Note(f"start: {len(self.alive)} agent(s) alive, {self.mode}, {self.params.steps} tick(s)")
         if self.rate is not None:
             self.schedule = Schedule(1.0 / self.rate, now)
@@ -538,37 +568,64 @@ class WorldLogic:
         if not self.lockstep:
             return out
         wait = STATES_WAIT_LOCKSTEP * self.deadline
+        # The hub and agents stop their waits once the world's token is gone:
+        # they waited at most as long as the world was down, or a lease.
+        blind = self.lease if down != down else min(down, self.lease)
         out["wait_s"] = wait
-        out["exact"] = bool(down <= wait - RESUME_MARGIN)
+        out["exact"] = bool(blind <= wait - RESUME_MARGIN)
         if not out["exact"]:
             gone = f"down {down:.2f} s" if down == down else "down for an unknown time"
             out["may_differ_from"] = cp.t
             out["why"] = (
-                f"{gone}, longer than the {wait:g} s the hub and agents wait for a tick's states:"
-                f" one that got Obs({cp.t}) before the world stopped may have decided it"
-                " without the states of those that did not"
-            )
+                f"{gone}, its token may outlive it by a lease ({self.lease:g} s), more than the {wait:g} s"
+                f" the hub and agents wait for states: some may have decided tick {cp.t} without them"
+            )[: wire.EVENT_TEXT_MAX]
         return out
 
     def _readmitted(self) -> bool:
-        return self.alive.issuperset(self.step.roster) if self.open else bool(self.alive)
+        return self.alive.issuperset(self.before_cut)
 
     def _readmit(self, now: float) -> list[Out]:
         """After the router came back: the open tick's Obs again, or the next tick."""
         self.readmit_deadline = math.inf
-        back = len(self.alive)
-        out: list[Out] = [self._event("readmit", "agents", now, alive=back)]
+        lost, self.before_cut = sorted(self.before_cut - self.alive), set()
+        if self.planned is not None:
+            self.planned.gone.update(lost)
+            due = self.planned.planned(self.step.t)
+            lost = [i for i in lost if i in due]  # one the plan has out meanwhile left as planned
+        detail: dict[str, int | float | str | bool] = {"alive": len(self.alive), "exact": not lost}
+        if lost:
+            detail["may_differ_from"] = self.step.t
+            detail["why"] = (
+                f"agent(s) {_ids(lost)} did not come back within {READMIT_WAIT:g} s of the router:"
+                f" tick {self.step.t} goes on without them"
+            )[: wire.EVENT_TEXT_MAX]
+        # A fault on the router, or on the world, that this tick held for has landed.
+        self.faults_applied |= self.cutting & self.fault_holds.get(self.step.t, set())
+        out: list[Out] = [self._event("readmit", "agents", now, **detail)]
         if not self.open:
             return out
         if self.lockstep:
             # As a resumed world: the same tick's Obs again, to whoever is back;
             # those that had sent their command send it again.
             self.waiting &= self.alive
+            self.expected = tuple(i for i in self.expected if i in self.alive)
             self.tick_deadline = now + self.deadline
-            keys = self.obs_keys
-            out.append((self.keys.roster, self.roster_msg))
-            out += [(keys[o.id], o) for o in self.sent_obs if o.id in self.alive]
+            self.resend_at, self.resend_gap = now + RESEND_AFTER, RESEND_AFTER
+            out += self._resend(self.alive)
         return out
+
+    def _resend(self, ids: set[int]) -> list[Out]:
+        """Lockstep: the open tick's Roster and the Obs of `ids`, with the
+        roster whose states count now (`expected`)."""
+        expected = self.expected
+        if self.roster_msg.ids != expected:
+            self.roster_msg = replace(self.roster_msg, ids=expected)
+            self.sent_obs = [
+                o if o.roster == expected else replace(o, roster=expected) for o in self.sent_obs
+            ]
+        keys = self.obs_keys
+        return [(self.keys.roster, self.roster_msg), *[(keys[o.id], o) for o in self.sent_obs if o.id in ids]]
 
     def _open(self, now: float) -> list[Out]:
         """Obs(t) for every live agent, the hub's Roster(t) first (it then
@@ -587,8 +644,11 @@ class WorldLogic:
                 self.planned.admitted(step.roster)
             msg = wire.Roster(step.t, step.roster, True, HUB_WAIT_LOCKSTEP * wait)
             self.waiting = set(step.roster)
+            self.expected = step.roster
+            self.unannounced = set()
             self.cmds = {}
             self.tick_deadline = now + self.deadline
+            self.resend_at, self.resend_gap = now + RESEND_AFTER, RESEND_AFTER
         else:
             assert self.schedule is not None
             obs = step.observe(sorted(self._present()), lockstep=False, wait=0.0)
@@ -606,11 +666,23 @@ class WorldLogic:
         if self.holding:
             return self._next(now)
         if self.open:
+            if self.unannounced:
+                out += self._announce(now)
+            if self.waiting and now >= self.resend_at:
+                # To every agent of the roster: one that decided may hold the
+                # State the others still lack (it went to a hub that died).
+                self.resend_gap = min(2 * self.resend_gap, RESEND_MAX)
+                self.resend_at = now + self.resend_gap
+                out += self._resend(set(self.expected))
             if self.waiting and now < self.tick_deadline:
-                return NOTHING
+                return out
+            if self.waiting and overslept(now, self.tick_deadline):
+                self.tick_deadline = now + self.deadline  # the world was stopped: its queue first
+                return out
             tick = self._close(self.cmds, sorted(self.waiting), now)
             out = self._after_close(tick, now)
             if tick.final:
+                self.final = tick
                 return [*out, (self.keys.tick, tick)]
             self.unsent = tick
             if self.checkpoints:
@@ -620,38 +692,69 @@ class WorldLogic:
             out += self._next(now)
         return out
 
+    def _announce(self, now: float) -> list[Out]:
+        """Agents that left the open tick before their command: out of its
+        roster, for those still waiting for their states."""
+        left, self.unannounced = sorted(self.unannounced), set()
+        if not self.waiting:
+            return NOTHING  # everyone else decided: nobody waits for them
+        gone = set(left)
+        self.expected = tuple(i for i in self.expected if i not in gone)
+        t = self.step.t
+        why = (
+            f"agent(s) {_ids(left)} left during tick {t} before their command: an agent that had their"
+            " state decided on it, the others without"
+        )[: wire.EVENT_TEXT_MAX]
+        subject = f"agent/{left[0]}" if len(left) == 1 else "agents"
+        detail: dict[str, int | float | str | bool] = {
+            "left": _ids(left)[: wire.EVENT_TEXT_MAX], "exact": False, "may_differ_from": t, "why": why,
+        }  # fmt: skip
+        return [*self._resend(self.waiting), self._event("left_mid_tick", subject, now, **detail)]
+
     def _next(self, now: float) -> list[Out]:
         """Open the next tick, unless it holds for the plan's membership; then
         the closed tick's facts (at once, when holding: they tell `up` to
         fire the faults the hold waits for)."""
         out: list[Out] = []
-        leaving, coming = self._awaited()
-        if leaving or coming:
+        leaving, coming, faults = self._awaited()
+        if leaving or coming or faults:
             if not self.holding:
                 self.holding, self.hold_deadline = True, now + HOLD_WAIT
                 say = f"tick {self.step.t}: holding for the fault plan's membership"
-                note = Note(f"{say}: {_awaited(leaving, coming)} (at most {HOLD_WAIT:g} s)")
+                note = Note(f"{say}: {_awaited(leaving, coming, faults)} (at most {HOLD_WAIT:g} s)")
                 return [(LOG, note), *self.take_unsent()]
             if now < self.hold_deadline:
                 return NOTHING
-            say = f"error: tick {self.step.t} opens after {HOLD_WAIT:g} s without the fault plan's membership"
+            t = self.step.t
+            say = f"error: tick {t} opens after {HOLD_WAIT:g} s without the fault plan's membership"
+            awaited = _awaited(leaving, coming, faults)
+            cut = wire.EVENT_TEXT_MAX
+            why = f"tick {t} opened after {HOLD_WAIT:g} s without the plan's membership: {awaited}"[:cut]
+            detail: dict[str, int | float | str | bool] = {
+                "leaving": _ids(leaving)[:cut], "coming": _ids(coming)[:cut],
+                "faults": ",".join(faults)[:cut], "exact": False, "may_differ_from": t, "why": why,
+            }  # fmt: skip
+            for t_hold in [u for u in self.fault_holds if u <= t]:
+                del self.fault_holds[t_hold]  # given up: a later tick does not wait for them again
             out += [
-                (LOG, Note(f"{say}: {_awaited(leaving, coming)}; the run is no longer the plan's")),
-                self._event("hold_timeout", "agents", now, leaving=_ids(leaving), coming=_ids(coming)),
+                (LOG, Note(f"{say}: {awaited}; the run is no longer the plan's")),
+                self._event("hold_timeout", "agents", now, **detail),
             ]
         self.holding, self.hold_deadline = False, math.inf
         out += self._open(now)
         return out + self.take_unsent()
 
-    def _awaited(self) -> tuple[list[int], list[int]]:
-        """The agents the next tick still waits for: (to leave, to come)."""
+    def _awaited(self) -> tuple[list[int], list[int], list[str]]:
+        """What the next tick still waits for: agents to leave, agents to
+        come, and planned faults on services up has not said it applied."""
+        t = self.step.t
+        faults = sorted(self.fault_holds.get(t, set()) - self.faults_applied)
         if self.planned is None:
-            return [], []
-        return self.planned.awaited(self.step.t, self._present(), self.first_open)
+            return [], [], faults
+        return (*self.planned.awaited(t, self._present(), self.first_open), faults)
 
     def _hold_over(self) -> bool:
-        leaving, coming = self._awaited()
-        return not leaving and not coming
+        return not any(self._awaited())
 
     def _realtime(self, now: float) -> list[Out]:
         roster = self.step.roster
@@ -660,6 +763,8 @@ class WorldLogic:
             self.applied[i] = c.t
         tick = self._close(cmds, [i for i in roster if i not in self.fresh], now)
         out: list[Out] = [(self.keys.tick, tick), *self._after_close(tick, now)]
+        if tick.final:
+            self.final = tick
         if self.checkpoints and not tick.final:
             out.append((CHECKPOINT, self.checkpoint()))
         if not tick.final:
@@ -683,18 +788,29 @@ class WorldLogic:
         if final:
             self.phase = Phase.ENDING
             self.ended = now
-            self.end_deadline = now + END_WAIT
-        return wire.Tick(
+            self.end_deadline = now + (MONITOR_RETURN_WAIT if self.want_monitor else END_WAIT)
+        tick = wire.Tick(
             t=step.t - 1, ids=roster, x=tuple(step.x[list(roster)].reshape(-1).tolist() if roster else ()),
             s=tuple(s), y=tuple(step.targets.y.reshape(-1).tolist()), covered=tuple(facts.covered.tolist()),
             engaged=facts.engaged, covered_sum=tally.covered, engaged_sum=tally.engaged, steps=tally.steps,
             late=tuple(late), duration=now - self.began, lockstep=self.lockstep, final=final, dropped=dropped,
         )  # fmt: skip
+        # Signed, the monitor logs only the world's own ticks (attest.Signer.sign_tick).
+        return self.signer.sign_tick(tick) if self.signer is not None else tick
 
     def _after_close(self, tick: wire.Tick, now: float) -> list[Out]:
         if not tick.late:
             return []
-        return [self._event("partial_tick", "agents", now, missing=len(tick.late))]
+        if not self.lockstep:  # real time: a command that comes late is the rule, not a departure
+            return [self._event("partial_tick", "agents", now, missing=len(tick.late))]
+        why = (
+            f"tick {tick.t} closed at the freeze timeout ({self.deadline:g} s) without the command of"
+            f" agent(s) {_ids(tick.late)}, alive by their tokens: they did not move"
+        )[: wire.EVENT_TEXT_MAX]
+        return [
+            self._event("partial_tick", "agents", now, missing=len(tick.late), exact=False,
+                        may_differ_from=tick.t, why=why)
+        ]  # fmt: skip
 
     def checkpoint(self, unsent: wire.Tick | None = None) -> Checkpoint:
         """The world between two ticks: the one closed and the one to open."""
@@ -704,8 +820,15 @@ class WorldLogic:
             covered_sum=tally.covered, engaged_sum=tally.engaged, steps=tally.steps,
             previous=tuple(sorted(step.previous)), late_ticks=self.late_ticks, late_cmds=self.late_cmds,
             unsent_tick=unsent.encode() if unsent is not None else b"",
-            wall=self.closed_at + self.wall_offset,
+            wall=self.closed_at + self.wall_offset, started_wall=self.run_started_wall,
         )  # fmt: skip
+
+    def seconds(self) -> float:
+        """The run's wall time from its first tick to its end: across world
+        restarts (down time included) when the checkpoint said when it began."""
+        whole = self.ended + self.wall_offset - self.run_started_wall
+        own = self.ended - self.started
+        return whole if math.isfinite(whole) else own if math.isfinite(own) else 0.0
 
     def summary(self) -> dict[str, Any]:
         p, tally = self.params, self.step.tally
@@ -719,6 +842,6 @@ class WorldLogic:
             "late_pct": 100.0 * self.late_ticks / tally.steps if tally.steps else 0.0,
             **({"stretched_ticks": self.schedule.stretched} if self.schedule is not None else {}),
             "dropped": self.drops.as_dict(),
-            "seconds": 0.0 if math.isnan(self.ended - self.started) else self.ended - self.started,
+            "seconds": self.seconds(),
             "mode": self.mode,
         }

@@ -4,21 +4,25 @@ This module owns the flags every process takes to reach the network
 (`--swarm`, `--connect`, `--listen`, `--mode`, `--lease-ms`, `--scouting`,
 `--zenoh-config`), their validation, the session config made from them, and
 the thread layout of Zenoh's runtime. It opens nothing (`lifecycle` does).
+docs/runtime.md, "Processes and keys" and "The transport seam".
 """
 
 from __future__ import annotations
 
 import argparse
+import ctypes
 import json
 import re
+from collections.abc import Mapping
 
 import zenoh
 
-from zswarm.net import wire
+from zswarm import wire
 from zswarm.params import ConfigError, ParamError, read_text_file
 
 DEFAULT_ENDPOINT = "tcp/127.0.0.1:7447"
 DEFAULT_LEASE_MS = 1000
+TOOL_CONNECT_TIMEOUT = 10.0  # seconds a tool (topic, top, dash, record, ...) waits for its router
 
 # The link protocols this Zenoh build opens (others fail only when a session
 # opens, or, for a client, retry forever without a word).
@@ -33,10 +37,56 @@ ONE_THREAD_RUNTIME = (
     "(rx: (handover: app), tx: (handover: app), acc: (handover: app), net: (handover: app),"
     " app: (worker_threads: 1))"
 )
+# The router's: the same, but for its links' sending on a thread of its own.
+# Forwarding a message of several batches (over 64 KiB) with
+# CongestionControl.BLOCK, a router on one thread waits for a link's queue on
+# the thread that would empty it, and every link of the swarm stalls past its lease.
+ROUTER_RUNTIME = (
+    "(rx: (handover: app), tx: (worker_threads: 1), acc: (handover: app), net: (handover: app),"
+    " app: (worker_threads: 1))"
+)
+
+# The router's heaps: glibc gives each thread that allocates an arena of its
+# own, and a router's threads, freeing on one what another allocated as
+# sessions come and go, keep growing them (a router with SIGKILLed clients:
+# +1.6 MiB over 1750 sessions after its warm-up and still rising with the default,
+# flat with one arena; docs/runtime.md, "The router's memory").
+ROUTER_ARENAS = 1
+_M_ARENA_MAX = -8  # mallopt's parameter number in glibc's malloc.h
 
 
-def add_zenoh_arguments(parser: argparse.ArgumentParser, *, router: bool = False) -> None:
-    """The flags every process takes: where to connect, the swarm id, the lease."""
+def limit_arenas(n: int, env: Mapping[str, str]) -> bool:
+    """Cap glibc's malloc arenas of this process at `n` before Zenoh starts
+    its threads; True if done. Nothing where the C library is not glibc, or
+    where the user chose MALLOC_ARENA_MAX (which glibc read at start)."""
+    if "MALLOC_ARENA_MAX" in env:
+        return False
+    try:
+        libc = ctypes.CDLL(None)
+        mallopt = libc.mallopt
+    except (OSError, AttributeError):
+        return False  # not glibc (musl, macOS): their allocators are their own
+    return bool(mallopt(_M_ARENA_MAX, n))
+
+
+def user_runtime(env: Mapping[str, str]) -> str | None:
+    """The ZENOH_RUNTIME of `env` the user chose, or None: not an empty one
+    (zenoh.open panics on it), nor one of zswarm's own, which a process
+    inherits from a zswarm parent but is each process's to choose."""
+    value = env.get("ZENOH_RUNTIME")
+    return value if value and value not in (ONE_THREAD_RUNTIME, ROUTER_RUNTIME) else None
+
+
+def add_zenoh_arguments(
+    parser: argparse.ArgumentParser, *, router: bool = False, connect_timeout: float | None = None
+) -> None:
+    """The flags every process takes: where to connect, the swarm id, the lease.
+
+    `connect_timeout`: the default of `--connect-timeout`, how long to wait
+    for a router before giving up: a number for tools (a user waits for
+    them), None for the swarm's processes, which wait for ever (robots boot
+    in any order) and say so as they wait (`lifecycle.Waiting`).
+    """
     g = parser.add_argument_group("zenoh")
     g.add_argument("--swarm", default="default", help="swarm id: the key segment that keeps swarms apart")
     if router:
@@ -54,6 +104,11 @@ def add_zenoh_arguments(parser: argparse.ArgumentParser, *, router: bool = False
         g.add_argument(
             "--mode", choices=("client", "peer"), default="client",
             help="client (through a router, default) or peer",
+        )  # fmt: skip
+        g.add_argument(
+            "--connect-timeout", type=float, default=connect_timeout, metavar="S",
+            help="give up after S seconds without a router (default "
+            + (f"{connect_timeout:g})" if connect_timeout is not None else "none: wait for ever, saying so)"),
         )  # fmt: skip
     g.add_argument(
         "--lease-ms", type=int, default=DEFAULT_LEASE_MS,
@@ -83,6 +138,9 @@ def check_zenoh_arguments(args: argparse.Namespace, mode: str | None = None) -> 
         raise ParamError(f"--swarm: {exc}") from None
     if not 100 <= args.lease_ms <= 600_000:
         raise ParamError(f"--lease-ms={args.lease_ms} is not allowed: in [100, 600000]")
+    limit = getattr(args, "connect_timeout", None)
+    if limit is not None and not 0.1 <= limit <= 3600:  # NaN too
+        raise ParamError(f"--connect-timeout={limit} is not allowed: seconds in [0.1, 3600]")
     for name in ("connect", "listen"):
         flag = getattr(args, name)
         for ep in [flag] if isinstance(flag, str) else flag or []:  # `zswarm up` takes one, nodes a list
@@ -143,8 +201,30 @@ def load_zenoh_config(path: str) -> zenoh.Config:
         raise ConfigError(f"--zenoh-config {path}: Zenoh refuses it{shape}: {zenoh_reason(exc)}") from None
 
 
+def logs_in(args: argparse.Namespace) -> bool:
+    """Whether this process logs in to its router with a user of its own
+    (`--zenoh-config` with transport/auth/usrpwd/user, as `zswarm up --secure`
+    and `zswarm acl` write them): then the router's access control lets only
+    agent i write agent i's keys, and a message on them is agent i's own."""
+    path = getattr(args, "zenoh_config", None)
+    if not path:
+        return False
+    try:
+        user = json.loads(load_zenoh_config(path).get_json("transport/auth/usrpwd/user"))
+    except (zenoh.ZError, ValueError, ConfigError):
+        return False
+    return isinstance(user, str) and bool(user)
+
+
 def session_mode(args: argparse.Namespace, mode: str | None = None) -> str:
     return str(mode or getattr(args, "mode", "client"))
+
+
+def dialled(args: argparse.Namespace, mode: str | None = None) -> list[str]:
+    """The endpoints a session made from these flags connects to."""
+    mode = session_mode(args, mode)
+    alone = mode == "router" or (mode == "peer" and args.scouting)
+    return list(args.connect) if args.connect is not None else ([] if alone else [DEFAULT_ENDPOINT])
 
 
 def zenoh_config(args: argparse.Namespace, mode: str | None = None) -> zenoh.Config:
@@ -160,9 +240,7 @@ def zenoh_config(args: argparse.Namespace, mode: str | None = None) -> zenoh.Con
 
 def _apply_flags(conf: zenoh.Config, args: argparse.Namespace, mode: str) -> None:
     conf.insert_json5("mode", json.dumps(mode))
-    # A router, or a peer that scouts, dials nobody unless told.
-    alone = mode == "router" or (mode == "peer" and args.scouting)
-    connect = args.connect if args.connect is not None else ([] if alone else [DEFAULT_ENDPOINT])
+    connect = dialled(args, mode)  # a router, or a peer that scouts, dials nobody unless told
     listen = args.listen if args.listen is not None else ([DEFAULT_ENDPOINT] if mode == "router" else [])
     if connect:
         conf.insert_json5("connect/endpoints", json.dumps(connect))
@@ -171,8 +249,11 @@ def _apply_flags(conf: zenoh.Config, args: argparse.Namespace, mode: str) -> Non
     if mode != "router":
         # Start even before the router is up and keep retrying, quickly, so a
         # robot can boot first and an agent rejoins soon after a router restart.
-        conf.insert_json5("connect/timeout_ms", "-1")
-        conf.insert_json5("connect/exit_on_failure", "false")
+        # A tool gives up after --connect-timeout instead; once connected it
+        # reconnects after a router restart all the same (the retry below).
+        limit = getattr(args, "connect_timeout", None)
+        conf.insert_json5("connect/timeout_ms", "-1" if limit is None else str(max(1, round(limit * 1000))))
+        conf.insert_json5("connect/exit_on_failure", "false" if limit is None else "true")
         conf.insert_json5(
             "connect/retry",
             json.dumps({"period_init_ms": 200, "period_max_ms": 1000, "period_increase_factor": 2}),

@@ -1,27 +1,12 @@
 """The Zenoh implementation of the transport seam (`transport.Transport`).
 
 This module owns how a process's publications and subscriptions map onto
-one `zenoh.Session`: the QoS of each kind of publication, callbacks that run
-on the Zenoh thread that received the sample, that thread's Python state,
-and undeclaring everything at close. It builds no config (`zconfig`) and
-knows no key or message (`wire`).
-
-Why direct callbacks: a plain Python callable as a handler runs on a Python
-thread of its own, one more thread wake-up per sample, and reading samples
-from a channel on the main thread costs three (Zenoh's thread wakes the
-main thread, whose put wakes Zenoh's thread to send), each starting on
-caches that dozens of other processes have emptied. A direct callback runs
-where the sample arrived, and what it puts leaves from there once it
-returns. Such a callback must be short and never wait for another thread.
-
-Why the linger guard: Zenoh's TCP links set SO_LINGER (10 s), so closing a
-link whose peer cannot be reached (a partitioned or unplugged robot, its
-lease expired) blocks the Zenoh thread that closes it until the peer
-answers or 10 s pass; a router whose threads block so routes nothing for
-anyone, and every other link's lease runs out in turn. `LingerGuard`
-clears the option on the process's sockets whenever the session adds a
-link: close then returns at once, and the kernel still delivers what it
-can.
+one `zenoh.Session`: the QoS of each kind of publication, direct callbacks
+that run on the Zenoh thread that received the sample (each must be short
+and never wait for another thread), that thread's Python state, the linger
+guard (`LingerGuard`) and undeclaring everything at close. It builds no
+config (`zconfig`) and knows no key or message (`wire`). docs/runtime.md,
+"The transport seam" and "The reading model".
 """
 
 from __future__ import annotations
@@ -209,6 +194,10 @@ class ZenohTransport:
                 query.drop()  # the asker's get ends with the last reply
 
         return self._hold(self.session.declare_queryable(key, on_query).undeclare)
+
+    @property
+    def closed(self) -> bool:
+        return bool(self.session.is_closed())
 
     def get(self, key: str, payload: bytes, timeout: float) -> list[bytes]:
         """Every reply: no consolidation (the default keeps one per key)."""

@@ -3,20 +3,20 @@
 This module owns how the messages a swarm publishes for its observers
 (the world's Tick, the Stats of agents and hub, Events) become dashboard
 frames (`zswarm.dash.frames.Frame`): the running Xi and Theta of each Tick,
-the late ticks so far, the refused messages by process and reason (as the
-monitor's log counts them), and the events since the previous frame. The
-recorder, the Foxglove server and the replay all use it, so a replay
-computes every frame the way the live run did. It reads no clock and
-touches no network.
+the late ticks so far, the refused messages by process and reason, and the
+events since the previous frame. The recorder, the Foxglove server and the
+replay all use it, so a replay computes every frame the way the live run
+did. It reads no clock and touches no network. docs/monitoring.md,
+"Recording and replay".
 """
 
 from __future__ import annotations
 
 from typing import Any
 
+from zswarm import wire
 from zswarm.dash.frames import Frame, frame_of_tick
 from zswarm.inspect.decode import message_name
-from zswarm.net import wire
 from zswarm.net.counters import SwarmRefusals
 from zswarm.params import Params
 from zswarm.record.scene import event_record

@@ -1,13 +1,12 @@
 """`zswarm record FILE`: write a running swarm into an MCAP file.
 
-It attaches to a swarm like the monitor (`--connect`, `--swarm`, the
-parameters with `--config`), writes every Tick, Stats and Event payload as
-it came (`--control` adds every other key: Obs, State, Cmd, Roster,
-Bundle), the liveliness changes, and Foxglove's scene and plots of each
-tick (`zswarm.record.scene`). The parameters and the swarm id go in the
-file's metadata record ``zswarm``, so a recording is read with nothing
-else. It ends after the world's final tick (unless `--keep-going`), and on
-Ctrl-C or SIGTERM it closes the file properly first.
+It attaches to a swarm like the monitor and writes every Tick, Stats and
+Event payload as it came (`--control` adds every other key), the liveliness
+changes, and Foxglove's scene and plots of each tick (`zswarm.record.scene`),
+with the parameters and the swarm id in the metadata record ``zswarm``. It
+ends after the world's final tick (unless `--keep-going`), and on Ctrl-C or
+SIGTERM it closes the file properly first. docs/monitoring.md, "Recording
+and replay".
 """
 
 from __future__ import annotations
@@ -20,7 +19,9 @@ from pathlib import Path
 import foxglove
 from foxglove.mcap import MCAPWriteOptions
 
-from zswarm.net import lifecycle, wire, zconfig
+from zswarm import wire
+from zswarm.net import lifecycle, zconfig
+from zswarm.net.agreement import check_world
 from zswarm.params import ParamError, Params, add_param_arguments, params_from_args
 from zswarm.record.builder import FrameBuilder
 from zswarm.record.feed import Feed, Sample
@@ -42,7 +43,7 @@ def configure(parser: argparse.ArgumentParser) -> None:
         help="after the final tick, keep recording this long for late events (default 0.5)",
     )  # fmt: skip
     lifecycle.add_sched_argument(parser, "batch")
-    zconfig.add_zenoh_arguments(parser)
+    zconfig.add_zenoh_arguments(parser, connect_timeout=zconfig.TOOL_CONNECT_TIMEOUT)
     add_param_arguments(parser)
 
 
@@ -93,6 +94,7 @@ def run(args: argparse.Namespace) -> int:
         writer.write_metadata(METADATA, metadata(params, args.swarm, args.control))
         recorder = Recorder(Channels(context, raw=True), FrameBuilder(params, args.swarm))
         transport = shell.open_transport()
+        check_world(transport, wire.Keys(args.swarm), params, "this recorder", "record", watch=shell.watch)
         feed = Feed(transport, args.swarm, everything=args.control)
         print("ready", flush=True)
         lifecycle.log("record", f"recording swarm {args.swarm!r} into {path}")

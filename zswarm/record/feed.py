@@ -4,9 +4,9 @@ This module owns how a recorder or a Foxglove server listens to a running
 swarm: it subscribes to the world's Ticks, the Stats and the Events (or,
 with `everything`, to every key of the swarm) and follows the liveliness
 tokens, and each sample's callback only appends (key, payload, wall time
-in ns) to a queue. The main thread decodes and writes: the Tick travels
-with blocking congestion control, and a callback that did the work would
-hold up the router's queue, and so the world.
+in ns) to a queue. The main thread decodes and writes: a callback that did
+the work would hold up the router's queue (the Tick travels with blocking
+congestion control), and so the world. docs/monitoring.md, "Recording and replay".
 """
 
 from __future__ import annotations
@@ -15,7 +15,7 @@ import queue
 import time
 from dataclasses import dataclass
 
-from zswarm.net import wire
+from zswarm import wire
 from zswarm.net.transport import Transport
 
 

@@ -1,12 +1,11 @@
 """`zswarm foxglove`: serve a live swarm over Foxglove's WebSocket protocol.
 
 It attaches to a swarm like the recorder and serves the same channels
-(`zswarm.record.scene`: the scene, the plots, the events, the presence;
-not the raw wire payloads) with foxglove-sdk's WebSocket server, so
-Foxglove connects to ``ws://HOST:PORT`` directly ("Open connection",
-"Foxglove WebSocket"). It listens on 127.0.0.1 unless told otherwise: the
-protocol has no authentication. It runs until Ctrl-C or SIGTERM, or with
-`--exit-at-end` until the world's final tick.
+(`zswarm.record.scene`, but for the raw wire payloads) with foxglove-sdk's
+WebSocket server, behind a relay (`zswarm.record.relay`) that answers both
+names of the subprotocol and listens on 127.0.0.1 unless told otherwise:
+the protocol has no authentication. It runs until Ctrl-C or SIGTERM, or with
+`--exit-at-end` until the world's final tick. docs/monitoring.md, "Foxglove".
 """
 
 from __future__ import annotations
@@ -16,11 +15,14 @@ import time
 
 import foxglove
 
+from zswarm import wire
 from zswarm.net import lifecycle, zconfig
+from zswarm.net.agreement import check_world
 from zswarm.params import ParamError, add_param_arguments, params_from_args
 from zswarm.record.builder import FrameBuilder
 from zswarm.record.command import Recorder
 from zswarm.record.feed import Feed
+from zswarm.record.relay import Relay
 from zswarm.record.scene import Channels
 
 
@@ -29,7 +31,7 @@ def configure(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--port", type=int, default=8765, help="port (default 8765; 0 picks a free one)")
     parser.add_argument("--exit-at-end", action="store_true", help="stop after the world's final tick")
     lifecycle.add_sched_argument(parser, "batch")
-    zconfig.add_zenoh_arguments(parser)
+    zconfig.add_zenoh_arguments(parser, connect_timeout=zconfig.TOOL_CONNECT_TIMEOUT)
     add_param_arguments(parser)
 
 
@@ -38,15 +40,21 @@ def run(args: argparse.Namespace) -> int:
     zconfig.check_zenoh_arguments(args)
     if not 0 <= args.port < 65536:
         raise ParamError(f"--port={args.port} is not a TCP port")
+    lifecycle.check_port_free(args.host, args.port, "--port")  # before anything connects
 
     def body(shell: lifecycle.Shell) -> int:
         context = foxglove.Context()
-        server = foxglove.start_server(name=f"zswarm {args.swarm}", host=args.host, port=args.port,
+        server = foxglove.start_server(name=f"zswarm {args.swarm}", host="127.0.0.1", port=0,
                                        context=context)  # fmt: skip
         shell.at_end(server.stop)
+        relay = Relay(args.host, args.port, server.port).start()  # OSError (a port in use) names the port
+        shell.at_end(relay.stop)
         recorder = Recorder(Channels(context, raw=False), FrameBuilder(params, args.swarm))
-        feed = Feed(shell.open_transport(), args.swarm)
-        url = f"ws://{args.host}:{server.port}"
+        transport = shell.open_transport()
+        check_world(transport, wire.Keys(args.swarm), params, "this Foxglove server", "foxglove",
+                    watch=shell.watch)  # fmt: skip
+        feed = Feed(transport, args.swarm)
+        url = f"ws://{args.host}:{relay.port}"
         print(f"ready {url}", flush=True)
         lifecycle.log("foxglove", f"serving swarm {args.swarm!r} on {url}")
         while not (args.exit_at_end and recorder.builder.final):

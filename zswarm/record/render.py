@@ -2,25 +2,22 @@
 
 FILE is a recording (`zswarm record`, .mcap) or a simulator trace
 (`zswarm sim --trace`, .npz or JSON Lines). `--out run.mp4` (H.264, through
-the ffmpeg binary that imageio-ffmpeg ships) or `--out run.gif` writes a
-video of its frames; `--frames 0,100,500 --png out.png` writes one picture
-with a panel per chosen tick. Frames are drawn with matplotlib: the arena,
-agents coloured by their tracking state (as in the dashboard and Foxglove),
-targets inside a disc of radius rho, and a caption (tick, agents tracking,
-and for a recording the running Xi and Theta).
-
-A trace's tick t is the state after step t (1 to T), as in the trace's
-JSON Lines; a recording's ticks are the world's.
+imageio-ffmpeg's ffmpeg) or `--out run.gif` writes a video of its frames;
+`--frames 0,100,500 --png out.png` one picture with a panel per chosen
+tick, drawn with matplotlib. A trace's tick t is the state after step t
+(1 to T); a recording's ticks are the world's. docs/monitoring.md, "Video".
 """
 
 from __future__ import annotations
 
 import argparse
 import json
-from collections.abc import Iterator
+import sys
+import time
+from collections.abc import Callable, Iterator
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import Any, TextIO
 
 import numpy as np
 
@@ -154,9 +151,36 @@ def pick(run: Run, ticks: list[int]) -> list[Picture]:
     return [by_t[t] for t in ticks]
 
 
+class Progress:
+    """Frames drawn so far, on stderr every `period` seconds (and at the end): a
+    video of thousands of frames takes minutes."""
+
+    def __init__(self, total: int, what: str, period: float = 2.0, out: TextIO | None = None,
+                 clock: Callable[[], float] = time.monotonic) -> None:  # fmt: skip
+        self.total, self.what, self.period, self.clock = total, what, period, clock
+        self.out = out if out is not None else sys.stderr
+        self.start = self._said = clock()
+        self.done = 0
+
+    def step(self) -> None:
+        self.done += 1
+        now = self.clock()
+        if now - self._said >= self.period or self.done == self.total:
+            self._said = now
+            spent = now - self.start
+            left = spent / self.done * (self.total - self.done)
+            more = f", about {left:.0f} s left" if self.done < self.total else ""
+            share = 100 * self.done / self.total
+            print(f"render: {self.what} {self.done}/{self.total} frames ({share:.0f} %), {spent:.0f} s{more}",
+                  file=self.out, flush=True)  # fmt: skip
+
+
 def video_frames(run: Run, painter: Painter, every: int) -> Iterator[np.ndarray]:
-    for p in run.pictures[::every]:
+    pictures = run.pictures[::every]
+    progress = Progress(len(pictures), "drawing")
+    for p in pictures:
         yield painter.draw([p])
+        progress.step()
 
 
 def write_video(run: Run, out: Path, *, fps: float, every: int, size: int) -> int:
@@ -227,7 +251,9 @@ def run(args: argparse.Namespace) -> int:
     if not (64 <= args.size <= 4096 and args.size % 16 == 0):
         raise ParamError(f"--size={args.size} is not allowed: a multiple of 16 in [64, 4096]")
     ticks = _ticks(args.frames) if args.frames else []
+    print(f"render: reading {args.file}", file=sys.stderr, flush=True)
     data = load(Path(args.file))
+    print(f"render: {len(data.pictures)} ticks read", file=sys.stderr, flush=True)
     if not data.pictures:
         raise ParamError(f"{args.file} holds no tick")
     if args.png:

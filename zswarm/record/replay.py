@@ -1,20 +1,11 @@
 """`zswarm replay FILE`: play a recording back into the dashboard.
 
-`ReplaySource` is the dashboard's `FrameSource` for a recording: it plays
-the recorded frames at the pace they were received, times `speed`, with
-pause, resume and seek. A display shows a few dozen frames a second at
-most, and a lockstep run makes hundreds of ticks a second, so the source
-yields at most `rate` frames a second: the newest frame due, carrying the
-events of the frames it passed over (none is lost). The last frame is
-always yielded, so a replay ends on the run's final Xi and Theta. With
-`rate=None` it yields every frame, as fast as they are read.
-
-Seeking goes to a tick, not to a frame's index: to the first frame of
-that tick, or, for a tick the recording lacks (a tick the recorder did
-not receive), to the last frame before it. A tick before the first frame
-or past the highest recorded tick is refused with a `ParamError` naming
-the recording's range. The recording's frames are held in memory (a few
-kilobytes a tick at N = 50), so seeking is immediate.
+`ReplaySource` is the dashboard's `FrameSource` for a recording: the
+recorded frames at the pace they were received, times `speed`, with pause,
+resume and seek (to a tick, not a frame's index), at most `rate` frames a
+second (the newest frame due, carrying the events of those passed over; the
+last frame always). The frames are held in memory, so seeking is immediate.
+docs/monitoring.md, "Recording and replay".
 """
 
 from __future__ import annotations
@@ -29,6 +20,7 @@ from collections.abc import AsyncIterator, Callable
 from typing import Any
 
 from zswarm.dash.frames import Frame
+from zswarm.net import lifecycle, zconfig
 from zswarm.params import ParamError
 from zswarm.record.reader import Recording, Timed
 
@@ -197,6 +189,15 @@ def configure(parser: argparse.ArgumentParser) -> None:
         "--print", action="store_true",
         help="no dashboard: print one line per frame (t, Xi, Theta, alive) and end with the recording",
     )  # fmt: skip
+    g = parser.add_argument_group("onto the network (zswarm replay FILE --publish)")
+    g.add_argument(
+        "--publish", action="store_true",
+        help="no dashboard: publish the recording on Zenoh, payloads and tokens, at its pace times --speed",
+    )  # fmt: skip
+    g.add_argument("--step", action="store_true", help="with --publish: a tick at a time, Enter for each")
+    lifecycle.add_sched_argument(g, "batch")
+    zconfig.add_zenoh_arguments(parser)
+    parser.set_defaults(swarm=None)  # the recording's swarm id, unless --swarm
 
 
 def _line(f: Frame) -> str:
@@ -210,6 +211,14 @@ async def print_frames(source: ReplaySource) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    if args.step and not args.publish:
+        raise ParamError("--step goes with --publish: it steps what is published")
+    if args.publish:
+        if args.print:
+            raise ParamError("--publish and --print do not go together: the one publishes, the other prints")
+        from zswarm.record import publish
+
+        return publish.run(args)
     if not 0 <= args.port < 65536:
         raise ParamError(f"--port={args.port} is not a TCP port (0: a free one)")
     source = ReplaySource.open(args.file, rate=args.rate, speed=args.speed, hold=not args.print)

@@ -4,6 +4,7 @@
 simulator's sweep runner, aggregates the results (`data`), judges each of
 the paper's claims from them (`claims`), runs the robot experiment (`robots`),
 draws the figures (`plots`, needs matplotlib) and writes REPRODUCTION.md
-(`report`). Nothing here changes the strategy: the simulations are the
-simulator's, the robots reuse the core's rules.
+(`report`). The resilience experiment (`resilience`, `resilience_processes`)
+and the robot experiment as processes (`robot_processes`) live here too.
+Nothing here changes the strategy. docs/reproduction.md.
 """

@@ -1,20 +1,11 @@
 """The paper's claims 1-10 (docs/reproduction.md) judged on the data: PASS, FAIL, INCONCLUSIVE, NOT EVALUATED.
 
-The words of a claim become checks. A check computes one statistic of the
-seed means (a difference, a k*, a slope) and its 95 % interval from a
-bootstrap over seeds (`stats.bootstrap_means`: each grid point's seeds are
-resampled, every statistic is recomputed on each resample). The claim says
-on which side of a threshold the statistic lies; the check is
-
-- PASS when the whole interval is on that side,
-- FAIL when the whole interval is on the other side,
-- INCONCLUSIVE when the interval straddles the threshold: the seeds cannot
-  tell, and more seeds (not a different threshold) would decide it.
-
-A claim fails if any of its checks fails, is inconclusive if none fails but
-one is inconclusive, and passes when every check passes. A claim whose data
-the grid does not contain is NOT EVALUATED, never passed. The thresholds are
-the constants below, fixed before the full run and printed in the report.
+The words of a claim become checks: one statistic of the seed means and its
+95 % t interval (`stats.t_interval`: a bootstrap standard error over seeds,
+Welch-Satterthwaite degrees of freedom), on one side of a threshold. The
+verdict rules and the thresholds (the constants below, fixed before the
+full run and printed in the report) are docs/reproduction.md, "How each
+claim is judged".
 """
 
 from __future__ import annotations
@@ -22,13 +13,13 @@ from __future__ import annotations
 import functools
 import math
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 
 from zswarm.repro.data import Key, Table, optimum_k_rows
 from zswarm.repro.plan import K_MEMORY, M_MAIN, POLICIES, V_AGENT, V_MAIN, Grid
-from zswarm.repro.stats import Estimate, bootstrap_means, interval, spearman
+from zswarm.repro.stats import Estimate, Layout, point_draws, spearman, t_interval
 
 PASS, FAIL, INCONCLUSIVE, NOT_EVALUATED = "PASS", "FAIL", "INCONCLUSIVE", "NOT EVALUATED"
 
@@ -46,8 +37,8 @@ SMALL_COST = 0.10  # claim 7: "a small decrease" is a loss of at most 10 % of Xi
 P_LEVEL = 0.01  # claim 10: the paper's significance level
 
 THRESHOLDS: dict[str, tuple[float, str]] = {
-    "CONFIDENCE": (CONFIDENCE, "level of the bootstrap interval every check is decided on"),
-    "N_BOOT": (N_BOOT, "bootstrap resamples over seeds"),
+    "CONFIDENCE": (CONFIDENCE, "level of the t interval every check is decided on"),
+    "N_BOOT": (N_BOOT, "bootstrap resamples over seeds (the intervals' standard errors)"),
     "PEAK_MARGIN": (PEAK_MARGIN, "claim 1: Xi at the optimum must beat both ends of the k grid by this"),
     "SPARSE_K_MAX": (SPARSE_K_MAX, "claim 1 at v_o = v_a: the sparse k left out ('the smallest few')"),
     "NEAR_MAX": (NEAR_MAX, "claim 1 at v_o = v_a: largest allowed drop of Xi below its maximum"),
@@ -56,7 +47,7 @@ THRESHOLDS: dict[str, tuple[float, str]] = {
     "FAIL_FRACTION": (FAIL_FRACTION, "claim 6: Xi(M = 0) below this x the best Xi over M"),
     "MODERATE_M": (MODERATE_M, "claim 7: largest 'moderate' memory"),
     "SMALL_COST": (SMALL_COST, "claim 7: largest 'small' relative loss of Xi against M = 0"),
-    "P_LEVEL": (P_LEVEL, "claim 10: Welch's two-sided p must be below this"),
+    "P_LEVEL": (P_LEVEL, "claim 10: the paired t-test's two-sided p must be below this"),
 }
 
 CLAIMS = {
@@ -82,6 +73,8 @@ CLAIMS = {
 class Check:
     text: str
     status: str  # PASS, FAIL or INCONCLUSIVE
+    what: str = ""  # the statistic's name (the text up to its value)
+    estimate: Estimate | None = None  # the statistic with its interval (None: claim 10's test)
 
     @property
     def ok(self) -> bool:
@@ -112,24 +105,39 @@ class Missing(Exception):
 
 @dataclass(frozen=True)
 class RobotOutcome:
-    """What claim 10 needs from the robot experiment (tracking in %)."""
+    """What claim 10 needs from the robot experiment (tracking in %) and the
+    test its p comes from (the runs are paired by seed across the conditions)."""
 
     with_memory: Sequence[float]
     without_memory: Sequence[float]
     p: float
+    test: str = "paired t-test"
 
 
 class Draws:
-    """Seed means and their bootstrap resamples, per grid point, computed once.
+    """Seed means, their bootstrap resamples and their nudges, per grid point, computed once.
 
-    Each point gives an array of N_BOOT + 1 rows (row 0: the observed mean)
-    for Xi and for Theta, resampled with the same seeds."""
+    Each point gives an array of `stats.Layout` rows (row 0: the observed
+    mean; then N_BOOT resamples; then one row per point of the table, this
+    point's mean nudged in its own row) for Xi and for Theta, resampled with
+    the same seeds. Every statistic is computed row-wise on these arrays, so
+    its interval (`estimate`) reads both its bootstrap and its linearisation."""
 
     def __init__(self, table: Table, n_boot: int = N_BOOT, seed: int = BOOT_SEED) -> None:
         self.table = table
         self.n_boot = n_boot
         self.seed = seed
+        keys = sorted(k for k, c in table.cells.items() if c.xi)
+        self._index = {k: i for i, k in enumerate(keys)}
+        self.layout = Layout(n_boot, np.array([len(table.cells[k].xi) - 1 for k in keys], dtype=float))
         self._cache: dict[Key, np.ndarray] = {}
+        # Where a choice made once from the observed means (a cell, an
+        # optimum) reads them: these draws' own row 0, or (tools/interval_coverage.py,
+        # judging the true means by the choices a sample made) another's.
+        self.chooser: Draws = self
+        self._curves: dict[tuple[str, float, int, int], list[int]] = {}
+        for policy, v, j, m, k in keys:
+            self._curves.setdefault((policy, v, j, m), []).append(k)
 
     def _point(self, key: Key) -> np.ndarray:
         if key not in self._cache:
@@ -137,8 +145,13 @@ class Draws:
             if cell is None or not cell.xi:
                 raise Missing(f"no result at {dict(zip(('policy', 'v_o', 'J', 'M', 'k'), key, strict=True))}")
             values = np.column_stack([cell.xi, cell.theta])
-            self._cache[key] = bootstrap_means(values, self.n_boot, self.seed, repr(key))
+            self._cache[key] = point_draws(values, self.layout, self._index[key], self.seed, repr(key))
         return self._cache[key]
+
+    def estimate(self, rows: np.ndarray, fewest: bool = False) -> Estimate:
+        """A statistic computed row-wise on these draws, with its t interval
+        (`fewest`: on the fewest degrees of freedom of its points, for k*)."""
+        return t_interval(rows, self.layout, CONFIDENCE, fewest)
 
     def xi(self, policy: str, v: float, j: int, m: int, k: int) -> np.ndarray:
         return self._point((policy, float(v), j, m, k))[:, 0]
@@ -149,7 +162,7 @@ class Draws:
     def over_k(
         self, policy: str, v: float, j: int, m: int, ks: Sequence[int], which: str = "xi"
     ) -> np.ndarray:
-        """Shape (len(ks), N_BOOT + 1)."""
+        """Shape (len(ks), rows)."""
         if len(ks) < 3:
             raise Missing(f"needs at least three values of k, the grid has {list(ks)}")
         get = self.xi if which == "xi" else self.theta
@@ -159,13 +172,29 @@ class Draws:
         get = self.xi if which == "xi" else self.theta
         return np.stack([get(policy, V_MAIN, 1, m, K_MEMORY) for m in ms])
 
+    def curve_ks(self, policy: str, v: float, j: int, m: int, ks: Sequence[int]) -> list[int]:
+        """The grid's ks with the refinement around this curve's optimum (plan.refinement), if run."""
+        return sorted(set(ks) | set(self._curves.get((policy, float(v), j, m), [])))
+
     def kstar(self, policy: str, v: float, j: int, m: int, ks: Sequence[int]) -> np.ndarray:
-        return optimum_k_rows(ks, self.over_k(policy, v, j, m, ks))
+        """k* of a curve over the grid's ks and the refined ks around its optimum.
+
+        The grid point it is refined around (the argmax) is chosen once, from
+        the observed means: re-choosing it in every resample makes k* jump
+        between the brackets of near-equal points, and its interval with it."""
+        every = self.curve_ks(policy, v, j, m, ks)
+        at = int(np.argmax(self.chooser.over_k(policy, v, j, m, every)[:, 0]))
+        return optimum_k_rows(every, self.over_k(policy, v, j, m, every), at)
 
 
 def kstar_estimate(draws: Draws, policy: str, v: float, j: int, m: int, ks: Sequence[int]) -> Estimate:
-    """k* with its bootstrap interval (for the report's tables)."""
-    return interval(draws.kstar(policy, v, j, m, ks), CONFIDENCE)
+    """k* with its t interval, kept inside the k grid (for the report's tables)."""
+    est = draws.estimate(draws.kstar(policy, v, j, m, ks), fewest=True)
+    if not est.known:
+        return est
+    every = draws.curve_ks(policy, v, j, m, ks)
+    lo, hi = max(est.lo, every[0]), min(est.hi, every[-1])
+    return replace(est, lo=lo, hi=hi)
 
 
 def _decide(est: Estimate, threshold: float, above: bool) -> str:
@@ -180,12 +209,24 @@ def _decide(est: Estimate, threshold: float, above: bool) -> str:
     return INCONCLUSIVE
 
 
-def check(what: str, draws: np.ndarray, threshold: float, above: bool = True, digits: int = 3) -> Check:
-    """The claim: the statistic `what` (row-wise in `draws`) is above (or below) the threshold."""
-    est = interval(draws, CONFIDENCE)
+def check(
+    d: Draws,
+    what: str,
+    rows: np.ndarray,
+    threshold: float,
+    above: bool = True,
+    digits: int = 3,
+    detail: str = "",
+    fewest: bool = False,
+) -> Check:
+    """The claim: the statistic `what` (row-wise on `d`'s draws) is above (or below) the threshold.
+
+    `detail`, shown in brackets after `what`, is what the data say beside it (not part of its name);
+    `fewest`: the interval on the fewest degrees of freedom (a statistic of k*, `stats.t_interval`)."""
+    est = d.estimate(rows, fewest=True) if fewest else d.estimate(rows)
     side = ">" if above else "<"
-    text = f"{what} = {est.text(digits)}, claim {side} {threshold:g}"
-    return Check(text, _decide(est, threshold, above))
+    text = f"{what}{f' ({detail})' if detail else ''} = {est.text(digits)}, claim {side} {threshold:g}"
+    return Check(text, _decide(est, threshold, above), what, est)
 
 
 def _vr(v: float) -> str:
@@ -209,10 +250,11 @@ def claim1(d: Draws, g: Grid) -> list[Check]:
             xs = d.over_k(policy, v, 1, M_MAIN, g.ks)
             peak = xs.max(axis=0)
             for end, row in ((g.ks[0], xs[0]), (g.ks[-1], xs[-1])):
-                checks.append(check(f"{policy} {_vr(v)}: max Xi - Xi(k={end})", peak - row, PEAK_MARGIN))
+                checks.append(check(d, f"{policy} {_vr(v)}: max Xi - Xi(k={end})", peak - row, PEAK_MARGIN))
         xs = d.over_k(policy, V_AGENT, 1, M_MAIN, wide)
         checks.append(
             check(
+                d,
                 f"{policy} v_o=v_a: max - min of Xi over k={wide[0]}..{wide[-1]}",
                 xs.max(axis=0) - xs.min(axis=0),
                 NEAR_MAX,
@@ -226,7 +268,9 @@ def _unsaturated_gap(d: Draws, g: Grid, v: float) -> tuple[np.ndarray, list[int]
     """Mean over unsaturated k of Xi(non-evasive) - Xi(evasive), and those k."""
     ev = d.over_k("evasive", v, 1, M_MAIN, g.ks)
     ne = d.over_k("nonevasive", v, 1, M_MAIN, g.ks)
-    keep = [i for i in range(len(g.ks)) if max(ev[i, 0], ne[i, 0]) < SATURATED]
+    seen_ev = d.chooser.over_k("evasive", v, 1, M_MAIN, g.ks)[:, 0]
+    seen_ne = d.chooser.over_k("nonevasive", v, 1, M_MAIN, g.ks)[:, 0]
+    keep = [i for i in range(len(g.ks)) if max(seen_ev[i], seen_ne[i]) < SATURATED]
     if not keep:
         return np.full(ev.shape[1], np.nan), []
     return (ne[keep] - ev[keep]).mean(axis=0), [g.ks[i] for i in keep]
@@ -240,13 +284,13 @@ def claim2(d: Draws, g: Grid) -> list[Check]:
         means = [d.over_k(policy, v, 1, M_MAIN, g.ks).mean(axis=0) for v in g.speeds]
         for i in range(len(g.speeds) - 1):
             what = f"{policy}: mean Xi over k, {_vr(g.speeds[i])} minus {_vr(g.speeds[i + 1])}"
-            checks.append(check(what, means[i] - means[i + 1], 0.0))
+            checks.append(check(d, what, means[i] - means[i + 1], 0.0))
     for v in g.speeds:
         gap, ks = _unsaturated_gap(d, g, v)
         if not ks:
             continue  # saturated at every k: nothing to compare (the claim's own proviso)
         where = f"k={ks[0]}..{ks[-1]}, {len(ks)} of {len(g.ks)} k" if len(ks) > 1 else f"k={ks[0]}"
-        checks.append(check(f"{_vr(v)}: mean Xi non-evasive - evasive over unsaturated {where}", gap, 0.0))
+        checks.append(check(d, f"{_vr(v)}: mean Xi non-evasive - evasive over unsaturated {where}", gap, 0.0))
     if not any("unsaturated" in c.text for c in checks):
         raise Missing(f"every (v_o, k) point is saturated (Xi >= {SATURATED})")
     return checks
@@ -255,9 +299,11 @@ def claim2(d: Draws, g: Grid) -> list[Check]:
 def claim3(d: Draws, g: Grid) -> list[Check]:
     return [
         check(
+            d,
             f"J={j}: k* non-evasive - k* evasive",
             d.kstar("nonevasive", V_MAIN, j, M_MAIN, g.ks) - d.kstar("evasive", V_MAIN, j, M_MAIN, g.ks),
             0.0,
+            fewest=True,
             digits=1,
         )
         for j in g.targets
@@ -280,11 +326,12 @@ def claim4(d: Draws, g: Grid) -> list[Check]:
         for v in fast:
             th = d.over_k(policy, v, 1, M_MAIN, g.ks, "theta")
             label = f"{policy} {_vr(v)}"
-            checks.append(check(f"{label}: Theta(k={x[-1]}) - Theta(k={x[0]})", th[-1] - th[0], 0.0))
+            checks.append(check(d, f"{label}: Theta(k={x[-1]}) - Theta(k={x[0]})", th[-1] - th[0], 0.0))
             low = (th[mid] - th[0]) / (x[mid] - x[0])
             high = (th[-1] - th[mid]) / (x[-1] - x[mid])
             checks.append(
                 check(
+                    d,
                     f"{label}: slope of Theta over k={x[mid]}..{x[-1]} - {SATURATION_RATIO:g} x slope over "
                     f"k={x[0]}..{x[mid]}",
                     high - SATURATION_RATIO * low,
@@ -305,8 +352,12 @@ def claim5(d: Draws, g: Grid) -> list[Check]:
         best = [d.over_k(policy, V_MAIN, j, M_MAIN, g.ks).max(axis=0) for j in g.targets]
         for i in range(len(g.targets) - 1):
             ja, jb = g.targets[i], g.targets[i + 1]
-            checks.append(check(f"{policy}: k*(J={ja}) - k*(J={jb})", ks[i] - ks[i + 1], 0.0, digits=1))
-            checks.append(check(f"{policy}: best Xi(J={ja}) - best Xi(J={jb})", best[i] - best[i + 1], 0.0))
+            checks.append(
+                check(d, f"{policy}: k*(J={ja}) - k*(J={jb})", ks[i] - ks[i + 1], 0.0, digits=1, fewest=True)
+            )
+            checks.append(
+                check(d, f"{policy}: best Xi(J={ja}) - best Xi(J={jb})", best[i] - best[i + 1], 0.0)
+            )
     return checks
 
 
@@ -316,15 +367,15 @@ def _memories(g: Grid) -> list[int]:
     return list(g.memories)
 
 
-def per_decade(xs: np.ndarray, ms: Sequence[int]) -> tuple[np.ndarray, np.ndarray]:
+def per_decade(xs: np.ndarray, ms: Sequence[int], at: int | None = None) -> tuple[np.ndarray, np.ndarray]:
     """Rise per decade of M from the smallest M > 0 to the optimum, and fall per decade after it.
 
-    `xs` holds Xi over ms (all > 0), shape (len(ms), rows). The optimum is each
-    row's argmax; a row whose optimum is an end of the range has no rise (or
-    no fall) there and gets 0 for it."""
+    `xs` holds Xi over ms (all > 0), shape (len(ms), rows). The optimum is
+    index `at` of ms, or each row's argmax if None; a row whose optimum is an
+    end of the range has no rise (or no fall) there and gets 0 for it."""
     logm = np.log10(np.asarray(ms, dtype=float))
     cols = np.arange(xs.shape[1])
-    best = np.argmax(xs, axis=0)
+    best = np.argmax(xs, axis=0) if at is None else np.full(xs.shape[1], at)
     peak = xs[best, cols]
     with np.errstate(divide="ignore", invalid="ignore"):
         rise = np.where(best > 0, (peak - xs[0]) / (logm[best] - logm[0]), 0.0)
@@ -337,35 +388,43 @@ def claim6(d: Draws, g: Grid) -> list[Check]:
     ev = d.over_m("evasive", ms)
     pos = ms[1:]
     best = ev[1:].max(axis=0)
-    rise, fall = per_decade(ev[1:], pos)
+    # The optimum M is chosen once, from the observed means: re-choosing it in
+    # every resample makes the rate jump between near-equal cells.
+    at = int(np.argmax(d.chooser.over_m("evasive", ms)[1:, 0]))
+    rise, fall = per_decade(ev[1:], pos, at)
     checks = [
-        check(f"evasive: {FAIL_FRACTION:g} x best Xi over M - Xi(M=0)", FAIL_FRACTION * best - ev[0], 0.0),
-        check(f"evasive: lowest Xi over M={pos[0]}..{pos[-1]} - Xi(M=0)", ev[1:].min(axis=0) - ev[0], 0.0),
+        check(d, f"evasive: {FAIL_FRACTION:g} x best Xi over M - Xi(M=0)", FAIL_FRACTION * best - ev[0], 0.0),
+        check(d, f"evasive: lowest Xi over M={pos[0]}..{pos[-1]} - Xi(M=0)", ev[1:].min(axis=0) - ev[0], 0.0),
         check(
+            d,
             f"evasive: best Xi over M - Xi at the ends M={pos[0]}, M={pos[-1]} (an interior optimum)",
             best - np.maximum(ev[1], ev[-1]),
             0.0,
         ),
         check(
-            "evasive: rise of Xi per decade of M before the optimum - fall per decade after", rise - fall, 0.0
+            d,
+            f"evasive: rise of Xi per decade of M before the optimum (M={pos[at]}) - fall per decade after",
+            rise - fall,
+            0.0,
         ),
     ]
     for policy in POLICIES:
         xs = ev if policy == "evasive" else d.over_m(policy, ms)
-        checks.append(check(f"{policy}: best Xi over M - Xi(M={ms[-1]})", xs.max(axis=0) - xs[-1], 0.0))
+        checks.append(check(d, f"{policy}: best Xi over M - Xi(M={ms[-1]})", xs.max(axis=0) - xs[-1], 0.0))
     return checks
 
 
-def claim7(d: Draws, g: Grid) -> list[Check]:
+def claim7(d: Draws, g: Grid, moderate_m: int = MODERATE_M) -> list[Check]:
     ms = _memories(g)
-    moderate = [i for i, m in enumerate(ms) if 0 < m <= MODERATE_M]
+    moderate = [i for i, m in enumerate(ms) if 0 < m <= moderate_m]
     if not moderate:
-        raise Missing(f"needs some 0 < M <= {MODERATE_M}")
+        raise Missing(f"needs some 0 < M <= {moderate_m}")
     xs = d.over_m("nonevasive", ms)
     with np.errstate(divide="ignore", invalid="ignore"):
         loss = (xs[0] - xs[moderate]) / xs[0]
     return [
         check(
+            d,
             f"largest loss of Xi over M={ms[moderate[0]]}..{ms[moderate[-1]]} relative to Xi(M=0)",
             loss.max(axis=0),
             SMALL_COST,
@@ -404,11 +463,14 @@ def claim8(d: Draws, g: Grid) -> list[Check]:
         seen = ", ".join(f"M={m}: {k:.1f}" for m, k in zip(ms, ks[:, 0], strict=True))
         checks.append(
             check(
-                f"{policy}: slope of k* per decade of M ({seen}; Spearman {rho:.2f})",
+                d,
+                f"{policy}: slope of k* per decade of M",
                 log_slope(ms, ks),
                 0.0,
                 above=False,
                 digits=2,
+                detail=f"{seen}; Spearman {rho:.2f}",
+                fewest=True,
             )
         )
     return checks
@@ -420,8 +482,8 @@ def _theta_at_best(d: Draws, g: Grid, policy: str) -> tuple[np.ndarray, tuple[in
     The cell is chosen once, from the observed means: choosing it again in
     every resample would pick, among near-equal cells, the one whose seeds
     happened to be resampled high, and bias Theta with it."""
-    cells = [(m, k) for m in g.memories_mk for k in g.ks]
-    best = max(cells, key=lambda c: d.xi(policy, V_MAIN, 1, *c)[0])
+    cells = [(m, k) for m in g.memories_mk for k in d.curve_ks(policy, V_MAIN, 1, m, g.ks)]
+    best = max(cells, key=lambda c: d.chooser.xi(policy, V_MAIN, 1, *c)[0])
     return d.theta(policy, V_MAIN, 1, *best), best
 
 
@@ -430,7 +492,10 @@ def claim9(d: Draws, g: Grid) -> list[Check]:
     tn, (mn, kn) = _theta_at_best(d, g, "nonevasive")
     return [
         check(
-            f"Theta at the best (M, k): non-evasive (M={mn}, k={kn}) - evasive (M={me}, k={ke})", tn - te, 0.0
+            d,
+            f"Theta at the best (M, k): non-evasive (M={mn}, k={kn}) - evasive (M={me}, k={ke})",
+            tn - te,
+            0.0,
         )
     ]
 
@@ -441,13 +506,14 @@ def claim10(robots: RobotOutcome | None) -> list[Check]:
     mw = sum(robots.with_memory) / len(robots.with_memory)
     mo = sum(robots.without_memory) / len(robots.without_memory)
     higher = mw > mo
-    # Welch's test is the interval here: below P_LEVEL the difference is resolved.
+    # The test is the interval here: below P_LEVEL the difference is resolved.
     status = (PASS if higher else FAIL) if robots.p < P_LEVEL else INCONCLUSIVE
     return [
         Check(
-            f"mean tracking with memory {mw:.1f}% vs without {mo:.1f}%, Welch p = {robots.p:.2g} "
+            f"mean tracking with memory {mw:.1f}% vs without {mo:.1f}%, {robots.test} p = {robots.p:.2g} "
             f"(claim: higher, p < {P_LEVEL:g})",
             status,
+            "robots: tracking with memory - without",
         )
     ]
 
@@ -470,9 +536,13 @@ def _verdict(number: int, run: Callable[[], list[Check]]) -> Verdict:
 
 
 def evaluate(
-    table: Table, grid: Grid, robots: RobotOutcome | None, draws: Draws | None = None
+    table: Table,
+    grid: Grid,
+    robots: RobotOutcome | None,
+    draws: Draws | None = None,
+    moderate_m: int = MODERATE_M,
 ) -> list[Verdict]:
-    """The verdict on every claim, in order."""
+    """The verdict on every claim, in order; `moderate_m` is claim 7's reading of "moderate"."""
     d = draws if draws is not None else Draws(table)
     sims: list[Callable[[Draws, Grid], list[Check]]] = [
         claim1,
@@ -481,7 +551,7 @@ def evaluate(
         claim4,
         claim5,
         claim6,
-        claim7,
+        functools.partial(claim7, moderate_m=moderate_m),
         claim8,
         claim9,
     ]

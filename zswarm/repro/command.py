@@ -3,10 +3,8 @@
 Driver only: the grid is `plan`'s, the runs go through the simulator's
 resumable sweep (`zswarm.sim.sweep.run_sweep`, every core, results appended
 to OUT/runs.jsonl as each ends, on local processes or with --dask on a Dask
-cluster), and the report is `report`'s. Ctrl-C stops
-cleanly; running the same command again resumes where it stopped. Wall time
-is summed over the sessions of one grid (OUT/sessions.jsonl), so a resumed
-reproduction still reports its whole cost.
+cluster), and the report is `report`'s. Ctrl-C stops cleanly; the same
+command resumes. docs/reproduction.md, "Running it".
 """
 
 from __future__ import annotations
@@ -17,6 +15,7 @@ import os
 import platform
 import subprocess
 import sys
+import textwrap
 import time
 from contextlib import closing
 from dataclasses import replace
@@ -27,10 +26,22 @@ from typing import Any
 from zswarm.params import ParamError, Params
 from zswarm.repro import claims, plots, robots
 from zswarm.repro.data import Table
-from zswarm.repro.plan import PRESETS, Grid, Plan, plan
-from zswarm.repro.report import RunInfo, Sensitivity, render, write_csv
+from zswarm.repro.plan import (
+    PRESETS,
+    VARIANT_GRID,
+    VARIANT_QUICK,
+    VARIANTS,
+    Grid,
+    Plan,
+    Variant,
+    kstar_curves,
+    plan,
+    refinement,
+    variant_grid,
+)
+from zswarm.repro.report import RunInfo, Sensitivity, VariantOutcome, render, write_csv
 from zswarm.sim import executors
-from zswarm.sim.sweep import Progress, load_done, run_key, run_sweep
+from zswarm.sim.sweep import Progress, batches, load_done, run_key, run_sweep
 
 LIST_FLAGS = {  # flag -> (Grid field, element type)
     "ks": ("ks", int),
@@ -95,6 +106,15 @@ def configure(parser: argparse.ArgumentParser) -> None:
     g.add_argument("--targets", type=_list(int), help="J values of figure 3, e.g. 1,2,3")
     g.add_argument("--memories", type=_list(int), help="M values of figures 4-5 (k = 20)")
     g.add_argument("--memories-mk", type=_list(int), help="M values of figures 6-7 (times every k)")
+    v = parser.add_argument_group("variants (docs/reproduction.md, 'Verdicts under every option')")
+    v.add_argument(
+        "--variant",
+        action="append",
+        metavar="NAME",
+        choices=[*VARIANTS, "all"],
+        help="also judge the claims under this option or reading (repeatable; 'all': every one): "
+        + ", ".join(VARIANTS),
+    )
     r = parser.add_argument_group("robot experiment")
     r.add_argument("--robot-runs", type=int, help="runs per condition (default 10; 0 skips the robots)")
     r.add_argument(
@@ -133,6 +153,8 @@ def explicit_command(args: argparse.Namespace, out: Path) -> str:
         value = getattr(args, flag)
         if value is not None:
             parts.append(f"--{flag.replace('_', '-')} " + ",".join(f"{v:g}" for v in value))
+    for name in args.variant or ():
+        parts.append(f"--variant {name}")
     if args.no_sensitivity:
         parts.append("--no-sensitivity")
     if args.allow_dirty:
@@ -142,21 +164,34 @@ def explicit_command(args: argparse.Namespace, out: Path) -> str:
 
 
 def calibrate() -> tuple[float, float]:
-    """Seconds per step of one N = 50 run at k = 2 and at k = 20, measured now on this machine."""
-    from zswarm.sim.runner import run_one
+    """Seconds per step of one N = 50 run at k = 2 and at k = 20, as the
+    reproduction runs it (a block of the multi-run engine shared by its
+    runs), measured now on this machine."""
+    from zswarm.sim.lanes import LANES
+    from zswarm.sim.runner import run_many
 
-    steps = 4000
-    return tuple(run_one(Params(k=k, steps=steps)).wall_s / steps for k in (2, 20))  # type: ignore[return-value]
+    steps = 2000
+    out = []
+    for k in (2, 20):
+        results = run_many([Params(k=k, steps=steps, seed=s) for s in range(LANES)])
+        out.append(sum(r.wall_s for r in results) / (len(results) * steps))
+    return out[0], out[1]
 
 
 def estimate_s(todo: list[Any], workers: int, per_step: tuple[float, float]) -> float:
-    # The k-nearest search dominates and grows with k up to about 20, then
-    # flattens (measured); interpolate between the two calibration points.
+    # The k-nearest search grows with k up to about 20, then flattens
+    # (measured); interpolate between the two calibration points. The runs
+    # go as the sweep batches them, and a block costs a full one.
     def cost(p: Params) -> float:
         w = min(max((p.k - 2) / 18, 0.0), 1.0)
         return p.steps * (per_step[0] + w * (per_step[1] - per_step[0])) * p.n_agents / 50
 
-    return sum(cost(r.params) for r in todo) / max(1, workers)
+    from zswarm.sim.lanes import LANES
+
+    total = 0.0
+    for batch in batches(todo):
+        total += sum(cost(r.params) for r in batch) * (LANES / len(batch) if len(batch) > 1 else 1)
+    return total / max(1, workers)
 
 
 def _clock(s: float) -> str:
@@ -238,6 +273,13 @@ def _say(text: str) -> None:
     print(text, file=sys.stderr, flush=True)
 
 
+def claim_line(number: int, status: str, text: str, width: int = 100) -> str:
+    """A claim's verdict for the terminal, its text wrapped under itself (never cut)."""
+    head = f"claim {number:>2}: {status:<13} "
+    return textwrap.fill(" ".join(text.split()), width=width, initial_indent=head,
+                         subsequent_indent=" " * len(head), break_on_hyphens=False)  # fmt: skip
+
+
 def _announce(p: Plan, done: int, where: str) -> None:
     g = p.grid
     _say(f"zswarm reproduce: grid {g.name} ({g.fingerprint()}), T = {g.steps:,}, k in {list(g.ks)}")
@@ -252,18 +294,38 @@ def _announce(p: Plan, done: int, where: str) -> None:
 SENSITIVITY_LATENCY_S = (0.0, 0.25, 0.75, 2.0)
 SENSITIVITY_TURN_DEG_S = (20.0, 40.0, 160.0, 360.0)
 SENSITIVITY_START_M = (1.0, 1.5, 2.0, 2.5)
+SENSITIVITY_ARENA_M = (3.0, 4.0, 6.0, 8.0)  # the arena is not in the paper
+BIG_RUNS = 100
+BIG_ARENA_M = (3.0, 8.0)  # the arenas also run at BIG_RUNS (the extremes: the full reproduction's time)
 
 
 def sensitivity_variants(setup: robots.RobotSetup, big: bool) -> list[tuple[str, robots.RobotSetup]]:
-    """Table 1 under other loop latencies, turn rates and target starts (and more runs), for the report."""
+    """Table 1 under other loop latencies, turn rates, target starts, arena
+    sizes, the strategy's lengths kept in rho and a target that coasts from
+    the start (and, if `big`, the chosen setup and the arenas of BIG_ARENA_M
+    at BIG_RUNS runs), for the report. Each row changes one thing from the
+    chosen setup."""
     variants: list[tuple[str, robots.RobotSetup]] = [("chosen setup", setup)]
     variants += [(f"latency {s:g} s", replace(setup, latency_s=s)) for s in SENSITIVITY_LATENCY_S]
     variants += [(f"turn {tr:g} °/s", replace(setup, turn_rate_deg_s=tr)) for tr in SENSITIVITY_TURN_DEG_S]
     variants += [
         (f"target starts {d:g} m out", replace(setup, target_start_m=d)) for d in SENSITIVITY_START_M
     ]
+    arenas = [
+        (f"arena {a:g} m", replace(setup, arena_m=a)) for a in SENSITIVITY_ARENA_M if a != setup.arena_m
+    ]
+    variants += arenas
+    variants += [
+        ("lengths kept in rho (a_R,max = 12 rho)", replace(setup, length_scale="rho")),
+        ("evasive target coasts from t = 0", replace(setup, target_before_contact="coast")),
+    ]
     if big:
-        variants.append(("chosen setup, 100 runs", replace(setup, runs=100)))
+        variants.append((f"chosen setup, {BIG_RUNS} runs", replace(setup, runs=BIG_RUNS)))
+        variants += [
+            (f"{label}, {BIG_RUNS} runs", replace(st, runs=BIG_RUNS))
+            for label, st in arenas
+            if st.arena_m in BIG_ARENA_M
+        ]
     return variants
 
 
@@ -288,6 +350,54 @@ def robot_experiments(
     return exps[0], sens
 
 
+def requested_variants(args: argparse.Namespace) -> list[Variant]:
+    """The variants asked for, in VARIANTS' order; an option brings "defaults"
+    (SPEC's defaults on the options' grid, the column it is compared with)."""
+    names = set(args.variant or [])
+    if "all" in names:
+        return list(VARIANTS.values())
+    if any(VARIANTS[n].options for n in names):
+        names.add("defaults")
+    return [v for v in VARIANTS.values() if v.name in names]
+
+
+def variant_base(args: argparse.Namespace, grid: Grid) -> Grid:
+    """The grid the option variants run on (plan.VARIANT_GRID, or its quick form), with
+    the base seed of this reproduction."""
+    return replace(VARIANT_QUICK if args.quick else VARIANT_GRID, base_seed=grid.base_seed)
+
+
+def _stored(p: Plan, grid: Grid, done: dict[str, dict[str, Any]]) -> tuple[Plan, list[dict[str, Any]]]:
+    """The results of a plan and its refinement already in the store."""
+    records = [done[run_key(r.params)] for r in p.runs if run_key(r.params) in done]
+    p = replace(p, refined=refinement(grid, Table.from_records(records)))
+    records += [done[run_key(r.params)] for r in p.refined if run_key(r.params) in done]
+    return p, records
+
+
+def _complete(p: Plan, records: list[dict[str, Any]]) -> bool:
+    """Every run of the plan and of its refinement has a result (the refinement
+    is whole once the first stage is)."""
+    return len(records) == len(p.runs) + len(p.refined)
+
+
+def _sweep(
+    p: Plan, grid: Grid, results_path: Path, executor: Any, quiet: bool, done: dict[str, dict[str, Any]]
+) -> tuple[Plan, list[dict[str, Any]], int]:
+    """Run a plan, then its second stage (plan.refinement); (the plan with it, every result, runs made)."""
+    ran = sum(run_key(r.params) not in done for r in p.runs)
+    records = run_sweep(p.runs, results_path, progress=not quiet, executor=executor)
+    # The second stage: where the first stage's optima lie (plan.refinement).
+    p = replace(p, refined=refinement(grid, Table.from_records(records)))
+    more = [r for r in p.refined if run_key(r.params) not in done]
+    _say(
+        f"  refinement: {len(p.refined)} runs at the integer k around the optima of "
+        f"{len(kstar_curves(grid))} k curves, {len(more)} to run"
+    )
+    records += run_sweep(p.refined, results_path, progress=not quiet, executor=executor)
+    return p, records, ran + len(more)
+
+
 def run(args: argparse.Namespace) -> int:
     grid = grid_from_args(args)
     setup = robot_setup(args, grid)
@@ -298,39 +408,116 @@ def run(args: argparse.Namespace) -> int:
     out.mkdir(parents=True, exist_ok=True)
     results_path, sessions_path = out / "runs.jsonl", out / "sessions.jsonl"
     p = plan(grid)
+    asked = requested_variants(args)
+    vbase = variant_base(args, grid)
+    # Every option variant the report can show: those asked for, and (so a
+    # rebuilt report keeps them) those whose runs are all in the store.
+    optional = [v for v in VARIANTS.values() if v.simulated]
+    vplans = {v.name: plan(variant_grid(v, vbase)) for v in optional}
     started = time.time()
     done = load_done(results_path)
     n_done = sum(run_key(r.params) in done for r in p.runs)
     todo = [r for r in p.runs if run_key(r.params) not in done]
+    vrecords: dict[str, list[dict[str, Any]]] = {}
     if args.report_only:
         _announce(p, n_done, "nothing (--report-only)")
-        records = [done[run_key(r.params)] for r in p.runs if run_key(r.params) in done]
+        p, records = _stored(p, grid, done)
         where = ""
+        ran = 0
     else:
         # Connected (and the workers' code checked) before anything runs.
         with closing(executors.connect(args.dask, args.workers)) as executor:
-            workers = max(1, min(executor.slots, len(todo) or 1))
+            vtodo = [
+                r for v in asked if v.simulated for r in vplans[v.name].runs if run_key(r.params) not in done
+            ]
+            workers = max(1, min(executor.slots, len(todo) + len(vtodo) or 1))
             where = executor.describe() if args.dask else ""
             _announce(p, n_done, where or f"{workers} worker(s)")
-            if todo:
+            if todo or vtodo:
+                eta = _clock(estimate_s(todo + vtodo, workers, calibrate()))
+                n_var = len([v for v in asked if v.simulated])
                 _say(
-                    f"  estimated {_clock(estimate_s(todo, workers, calibrate()))} for the simulations "
-                    "(measured on this machine now)"
+                    f"  estimated {eta} for the simulations ({len(vtodo)} of them for {n_var} variants; "
+                    "measured on this machine now), and the refinement around the optima after them"
                 )
             try:
-                records = run_sweep(p.runs, results_path, progress=not args.quiet, executor=executor)
+                p, records, ran = _sweep(p, grid, results_path, executor, args.quiet, done)
+                for v in asked:
+                    if v.simulated:
+                        _say(f"variant {v.name}: {v.what}")
+                        vg = variant_grid(v, vbase)
+                        vstart = time.time()
+                        vp, vrecords[v.name], vran = _sweep(vplans[v.name], vg, results_path, executor,
+                                                             args.quiet, done)  # fmt: skip
+                        vplans[v.name] = vp
+                        _log_session(sessions_path, vg.fingerprint(), vstart, vran, interrupted=False)
             except (KeyboardInterrupt, executors.ClusterError) as exc:
-                saved = sum(run_key(r.params) in load_done(results_path) for r in p.runs)
-                _log_session(sessions_path, grid.fingerprint(), started, saved - n_done, interrupted=True)
+                all_runs = [r for pl in (p, *vplans.values()) for r in pl.runs + pl.refined]
+                stored = load_done(results_path)
+                saved = sum(run_key(r.params) in stored for r in all_runs)
+                before = sum(run_key(r.params) in done for r in all_runs)
+                _log_session(sessions_path, grid.fingerprint(), started, saved - before, interrupted=True)
                 if isinstance(exc, executors.ClusterError):
                     raise  # its message says what failed; the cli prints it
                 _say(
-                    f"\ninterrupted: {saved} of {len(p.runs)} runs are saved in {results_path}; "
+                    f"\ninterrupted: {saved} of {len(all_runs)} runs are saved in {results_path}; "
                     "run the same command again to resume"
                 )
                 return 130
-    ran = len(todo) if not args.report_only else 0
-    return _finish(args, grid, setup, p, records, out, started, ran, where)
+        done = load_done(results_path)
+    for v in optional:
+        if v.name not in vrecords:
+            vplans[v.name], recs = _stored(vplans[v.name], variant_grid(v, vbase), done)
+            if _complete(vplans[v.name], recs):
+                vrecords[v.name] = recs
+    shown = [
+        v
+        for v in VARIANTS.values()
+        if v.name in vrecords or (v.moderate_m is not None and (asked or vrecords))
+    ]
+    variants = [(v, vplans.get(v.name), vrecords.get(v.name)) for v in shown]
+    return _finish(args, grid, setup, p, records, out, started, ran, where, variants)
+
+
+Variants = list[tuple[Variant, Plan | None, list[dict[str, Any]] | None]]
+
+
+def variant_outcomes(
+    args: argparse.Namespace,
+    setup: robots.RobotSetup,
+    grid: Grid,
+    table: Table,
+    outcome: claims.RobotOutcome | None,
+    variants: Variants,
+) -> list[VariantOutcome]:
+    """The verdicts under each variant: a reading on this report's runs, an
+    option on its own grid's, with claim 10 from robot runs under the option
+    (the same seeds as this report's; not evaluated where the robots cannot
+    take it, Variant.robots)."""
+    out = []
+    for v, vp, recs in variants:
+        if v.moderate_m is not None:
+            out.append(VariantOutcome(v, claims.evaluate(table, grid, outcome, moderate_m=v.moderate_m)))
+            continue
+        if vp is None or recs is None:
+            continue
+        robot = None
+        opts = tuple((k, x) for k, x in v.options if k not in robots.SETUP_DECIDES)
+        if v.robots and setup.runs >= 2:
+            _say(f"robot experiment under {v.name} ...")
+            ex = robots.experiments([replace(setup, options=opts)], grid.base_seed, None)[0]
+            if ex.paired is not None:
+                robot = claims.RobotOutcome(ex.percent(True), ex.percent(False), ex.paired.p)
+        vs = claims.evaluate(Table.from_records(recs), vp.grid, robot)
+        if not v.robots:  # say why claim 10 has no verdict here
+            vs = [
+                replace(x, note=f"the robots cannot run {', '.join(f'{k} = {y}' for k, y in v.options)}")
+                if x.number == 10
+                else x
+                for x in vs
+            ]
+        out.append(VariantOutcome(v, vs, vp.grid, len(recs)))
+    return out
 
 
 def _finish(
@@ -343,6 +530,7 @@ def _finish(
     started: float,
     ran: int,
     where: str = "",
+    variants: Variants | None = None,
 ) -> int:
     commit, dirty = code_state()
     if dirty and not args.allow_dirty:  # the code changed while the runs ran
@@ -363,13 +551,16 @@ def _finish(
         )
         _say("  " + robots.summary_line(exp))
     outcome = None
-    if exp is not None and exp.welch is not None:
-        outcome = claims.RobotOutcome(exp.percent(True), exp.percent(False), exp.welch.p)
+    if exp is not None and exp.paired is not None:
+        outcome = claims.RobotOutcome(exp.percent(True), exp.percent(False), exp.paired.p)
+    _say("judging the claims (t intervals) ...")
     verdicts = claims.evaluate(table, grid, outcome)
+    outcomes = variant_outcomes(args, setup, grid, table, outcome, variants or [])
 
     figures = None
     if plots.available():
-        figures = plots.draw_all(table, grid, exp, out / "figures")
+        figures = plots.draw_all(table, grid, exp, out / "figures",
+                                 on_figure=lambda q, n, name: _say(f"figure {q}/{n}: {name}"))  # fmt: skip
         note = f"{len(figures)} PNG files in `figures/` (matplotlib)"
     else:
         note = (
@@ -388,7 +579,7 @@ def _finish(
         sessions=len(sessions),
         compute_s=sum(float(r["wall_s"]) for r in records),
         done=len(records),
-        total=len(p.runs),
+        total=len(p.runs) + len(p.refined),
         machine=f"{platform.system()} {platform.machine()}, {os.cpu_count()} CPUs, "
         f"Python {platform.python_version()}, load average {_loads(sessions)} at the end of each session"
         + (f"; this session's simulations ran on {where}" if where else ""),
@@ -396,8 +587,8 @@ def _finish(
         dirty=dirty,
     )
     report = out / "REPRODUCTION.md"
-    report.write_text(render(p, table, verdicts, exp, sens, figures, note, info))
+    report.write_text(render(p, table, verdicts, exp, sens, figures, note, info, outcomes))
     for v in verdicts:
-        _say(f"claim {v.number:>2}: {v.status:<13} {v.note or v.seen}"[:220])
+        _say(claim_line(v.number, v.status, v.note or v.seen))
     _say(f"report: {report}  (wall {_clock(info.wall_s)} over {info.sessions} session(s))")
     return 0

@@ -2,8 +2,8 @@
 
 A `Table` maps the five grid coordinates (policy, v_target, n_targets,
 memory, k) to the runs at that point. Missing points are allowed (an
-interrupted run, a custom grid): curves simply skip them and the claims say
-what they lacked.
+interrupted run, a custom grid): curves skip them and the claims say what
+they lacked (docs/reproduction.md, "Reading the report").
 """
 
 from __future__ import annotations
@@ -110,7 +110,7 @@ def optimum_k(curve: Curve) -> float:
     return float(optimum_k_rows(curve.x, np.asarray(curve.xi_mean, dtype=float)[:, None])[0])
 
 
-def optimum_k_rows(x: Sequence[float], ys: np.ndarray) -> np.ndarray:
+def optimum_k_rows(x: Sequence[float], ys: np.ndarray, at: int | None = None) -> np.ndarray:
     """k* of each column of `ys` (shape: len(x) by columns), refined between grid points.
 
     The grid argmax, moved to the vertex of the parabola through it and its two
@@ -119,10 +119,12 @@ def optimum_k_rows(x: Sequence[float], ys: np.ndarray) -> np.ndarray:
     was seen. Sub-grid refinement lets two curves whose grid argmax coincide
     still be ordered by where their peaks lean. Columns are the observed means
     and their bootstrap resamples, so k* gets an interval by the same rule.
+    `at`: the argmax's index for every column (chosen once from the observed
+    means), instead of each column's own.
     """
     xs = np.asarray(x, dtype=float)
     n, cols = ys.shape
-    i = np.argmax(ys, axis=0)  # the first on a tie
+    i = np.argmax(ys, axis=0) if at is None else np.full(cols, at)  # the first on a tie
     out = xs[i].copy()
     if n < 3:
         return out

@@ -1,20 +1,13 @@
 """The experiments behind the paper's figures, as one deduplicated list of runs.
 
 A `Grid` says which values each figure sweeps; `runs(grid)` turns it into
-simulator runs. Every run is labelled with the same five grid coordinates
-(policy, v_target, n_targets, memory, k), whatever figure asked for it, so a
-configuration that two figures share (e.g. k = 20, M = 20, v_o = 0.2 is in
-figures 1, 3, 4 and 6) has one derived seed and is run once.
-
-Seeds: `seeds` replicates per point, except where `more_seeds` names an
-experiment that needs more for a claim's decision to be resolved (see
-docs/reproduction.md). A point that two experiments share gets the larger
-count; replicate r's seed depends only on the point and r, so adding seeds
-keeps the runs already done.
-
-Presets: FULL is the paper's settings (T = 100,000) on a k grid of 15 of the
-49 values (results/paper/REPRODUCTION.md gives its wall time on two cores);
-QUICK is the same shape, smaller, for a one-to-two-minute check.
+simulator runs, each labelled with the same five grid coordinates so that a
+configuration two figures share has one derived seed and is run once, with
+the larger of their seed counts (`more_seeds`). The k curves whose k* a
+claim compares get a second stage (`refinement`: every integer k around
+the argmax). Presets: FULL, the paper's settings (T = 100,000) on a k grid
+of 15 of the 49 values, and QUICK, the same shape, smaller; `VARIANTS` and
+their grids judge the claims under options. docs/reproduction.md, "The grid".
 """
 
 from __future__ import annotations
@@ -22,10 +15,13 @@ from __future__ import annotations
 import hashlib
 import json
 from dataclasses import asdict, dataclass, field, replace
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from zswarm.params import ParamError, Params
 from zswarm.sim.sweep import Run, expand, run_key
+
+if TYPE_CHECKING:
+    from zswarm.repro.data import Table
 
 POLICIES: tuple[str, ...] = ("evasive", "nonevasive")
 V_AGENT = 0.1  # the paper fixes v_a; speeds are given as v_o
@@ -51,6 +47,8 @@ class Grid:
     more_seeds: tuple[tuple[str, int], ...] = ()  # (experiment, seeds) above `seeds`
     base_seed: int = 0
     robot_runs: int = 10
+    refine: bool = True  # the second stage: integer k around the optimum of every kstar_curves curve
+    options: tuple[tuple[str, Any], ...] = ()  # Params fields every run sets (a variant's options)
     extra: dict[str, Any] = field(default_factory=dict)  # non-grid settings, recorded only
 
     def __post_init__(self) -> None:
@@ -68,6 +66,13 @@ class Grid:
             f"more_seeds names an experiment twice: {self.more_seeds}",
         )
         need(self.robot_runs >= 0, f"robot_runs={self.robot_runs} must be >= 0")
+        fixed = set(AXES) | {"steps", "seed", "v_agent"}
+        for name, _ in self.options:
+            need(name not in fixed, f"options may not set {name!r}: the grid decides it")
+        try:
+            Params(**dict(self.options))
+        except (ParamError, TypeError) as exc:
+            need(False, f"options {dict(self.options)}: {exc}")
         for axis in ("ks", "speeds", "targets", "memories", "memories_mk"):
             values = getattr(self, axis)
             need(len(values) >= 1, f"{axis} is empty")
@@ -133,8 +138,8 @@ PRESETS = {"full": FULL, "quick": QUICK}
 
 
 def base_params(grid: Grid) -> Params:
-    """The paper's settings (the defaults: N = 50, L = 25, rho = 1, v_a = 0.1)."""
-    return Params(v_agent=V_AGENT, steps=grid.steps, seed=grid.base_seed)
+    """The paper's settings (the defaults: N = 50, L = 25, rho = 1, v_a = 0.1), with the grid's options."""
+    return Params(v_agent=V_AGENT, steps=grid.steps, seed=grid.base_seed, **dict(grid.options))
 
 
 def points(grid: Grid) -> dict[str, list[dict[str, Any]]]:
@@ -165,6 +170,7 @@ class Plan:
     grid: Grid
     runs: list[Run]  # unique, in a fixed order
     by_experiment: dict[str, int]  # runs each experiment needs (shared ones counted in each)
+    refined: list[Run] = field(default_factory=list)  # the second stage (`refinement`), once known
 
 
 def plan(grid: Grid) -> Plan:
@@ -180,3 +186,124 @@ def plan(grid: Grid) -> Plan:
             for run in expand(base, [(a, [p[a]]) for a in AXES], n):
                 seen.setdefault(run_key(run.params), run)
     return Plan(grid=grid, runs=list(seen.values()), by_experiment=counts)
+
+
+Curve = tuple[str, float, int, int]  # policy, v_target, n_targets, memory: one k curve
+
+
+def kstar_curves(grid: Grid) -> dict[Curve, int]:
+    """The k curves whose k* the claims compare, with the seeds of their points.
+
+    Claims 3 and 5 compare k* over J (v_o = 0.2, M = 20), claim 8 over the
+    M > 0 of the (M, k) grid; a curve's seeds are the largest count of the
+    experiments it belongs to, as for its grid points."""
+    out: dict[Curve, int] = {}
+    for policy in POLICIES:
+        for j in grid.targets:
+            out[(policy, V_MAIN, j, M_MAIN)] = grid.seeds_for("targets")
+        for m in grid.memories_mk:
+            if m > 0:
+                c = (policy, V_MAIN, 1, m)
+                out[c] = max(out.get(c, 0), grid.seeds_for("memory_k"))
+        if V_MAIN in grid.speeds:
+            c = (policy, V_MAIN, 1, M_MAIN)
+            if c in out:
+                out[c] = max(out[c], grid.seeds_for("speed"))
+    return out
+
+
+def refined_ks(grid: Grid, means: dict[int, float]) -> list[int]:
+    """The integer k strictly between the grid neighbours of the argmax of
+    `means` (mean Xi by grid k), not already in the grid; none when the
+    argmax is an end of the grid (no interior optimum to refine)."""
+    ks = list(grid.ks)
+    best = max(range(len(ks)), key=lambda i: (means[ks[i]], -i))  # the first on a tie
+    if best in (0, len(ks) - 1):
+        return []
+    return [k for k in range(ks[best - 1] + 1, ks[best + 1]) if k not in grid.ks]
+
+
+def refinement(grid: Grid, table: Table) -> list[Run]:
+    """The second stage: the runs that put every integer k around each
+    `kstar_curves` curve's optimum, as read from the grid's results in
+    `table`. A curve the table does not yet hold whole is not refined (its
+    first stage has not finished); the result depends only on the
+    first stage's results, so a resumed or report-only reproduction
+    computes the same runs."""
+    if not grid.refine:
+        return []
+    base = base_params(grid)
+    seen: dict[str, Run] = {}
+    for (policy, v, j, m), n in kstar_curves(grid).items():
+        cells = [table.get(policy, v, j, m, k) for k in grid.ks]
+        if any(c is None or len(c.xi) < n for c in cells):
+            continue
+        means = {k: c.xi_s.mean for k, c in zip(grid.ks, cells, strict=True) if c is not None}
+        for k in refined_ks(grid, means):
+            p = {"policy": policy, "v_target": v, "n_targets": j, "memory": m, "k": k}
+            for run in expand(base, [(a, [p[a]]) for a in AXES], n):
+                seen.setdefault(run_key(run.params), run)
+    return list(seen.values())
+
+
+@dataclass(frozen=True)
+class Variant:
+    """A reading of the paper the claims are judged under besides the default.
+
+    `options` are Params fields every simulation (and robot run) sets; a
+    reading of a claim's words (`moderate_m`) needs no runs of its own and is
+    judged on the default grid's."""
+
+    name: str
+    what: str  # one line: the option and where SPEC or the paper has it
+    options: tuple[tuple[str, Any], ...] = ()
+    moderate_m: int | None = None  # claim 7's "moderate memory", when the variant is that reading
+    robots: bool = True  # claim 10 runs under the options (False: the robots cannot take them)
+
+    @property
+    def simulated(self) -> bool:
+        """It needs simulations of its own (every variant but a reading of a claim's words)."""
+        return self.moderate_m is None
+
+
+VARIANTS: dict[str, Variant] = {
+    v.name: v
+    for v in (
+        Variant("defaults", "SPEC's defaults on the options' grid: the column every option is compared with"),
+        Variant("evasion-literal", "evasion = literal: the paper's text for the evasive target "
+                "(waypoints between contacts, consecutive counter, straight dash)",
+                (("evasion", "literal"),)),
+        Variant("evasive-start-waypoints", "evasive_start = waypoints: the target follows waypoints until "
+                "its first contact (the paper's text), then coasts", (("evasive_start", "waypoints"),)),
+        Variant("a_r-bounded", "a_r_rule = bounded: a_R kept in [a_R,min, a_R,max]",
+                (("a_r_rule", "bounded"),)),
+        Variant("share-relay", "share = relay: agents pass on their attraction point (several hops)",
+                (("share", "relay"),)),
+        Variant("speed-normalise", "speed_limit = normalise: every speed set to v_a (Algorithm 1 read "
+                "literally)", (("speed_limit", "normalise"),)),
+        Variant("omega-c-algorithm1", "omega = 1, c = 0.5: Algorithm 1's pair instead of the text's 2 and 2",
+                (("omega", 1.0), ("c", 0.5))),
+        Variant("placement-centre", "placement = centre: agents start clustered at the centre (as the "
+                "robots did)", (("placement", "centre"),)),
+        Variant("update-sequential", "update = sequential: agents updated one after another in place, as "
+                "the authors' code does", (("update", "sequential"),), robots=False),
+        Variant("moderate-50", "claim 7 with 'moderate memory' read as M <= 50", moderate_m=50),
+        Variant("moderate-100", "claim 7 with 'moderate memory' read as M <= 100 (the default reading)",
+                moderate_m=100),
+    )
+}  # fmt: skip
+
+
+# The grid the option variants are run on: the full grid's shape at half its
+# T and with fewer seeds, so that all of them take about as long as the
+# default reproduction (docs/reproduction.md, "Verdicts under every option").
+# One place to change: raise steps or seeds here when runs get faster.
+VARIANT_GRID = replace(
+    FULL, name="variants", steps=50_000, seeds=2, more_seeds=(("targets", 4), ("memory", 6), ("memory_k", 3))
+)
+VARIANT_QUICK = replace(QUICK, name="variants-quick", seeds=2, more_seeds=(("memory", 2),))
+
+
+def variant_grid(variant: Variant, base: Grid) -> Grid:
+    """The grid a variant with options runs on: `base` with them set."""
+    return replace(base, name=f"{base.name}:{variant.name}", options=variant.options)

@@ -1,9 +1,8 @@
 """The figures, laid out like the paper's, as PNG files (needs matplotlib: zswarm[plots]).
 
-Conventions of the paper kept: non-evasive solid, evasive dashed, one colour
-per varied quantity. Bands are the 95 % t interval of the mean over seeds.
-Memory axes are symmetric-log so that M = 0 sits on the axis with 1..2000.
-Nothing here computes a result: every number comes from `data` or `claims`.
+The conventions are docs/reproduction.md, "Reading the report". Memory axes
+are symmetric-log so that M = 0 sits on the axis with 1..2000. Nothing here
+computes a result: every number comes from `data` or `claims`.
 """
 
 from __future__ import annotations
@@ -19,7 +18,24 @@ from zswarm.repro.plan import K_MEMORY, M_MAIN, POLICIES, V_AGENT, V_MAIN, Grid
 from zswarm.repro.robots import RobotExperiment
 
 STYLE = {"nonevasive": "-", "evasive": "--"}
+MARKER = {"nonevasive": "o", "evasive": "s"}
 LABEL = {"nonevasive": "non-evasive", "evasive": "evasive"}
+LEGEND = {"handlelength": 3.6}  # long enough for a dashed line to show its dashes beside the marker
+
+
+def _marks(p: str, color: Any) -> dict[str, Any]:
+    """A policy's markers: non-evasive filled, evasive open (white inside)."""
+    return {
+        "marker": MARKER[p],
+        "markerfacecolor": color if p == "nonevasive" else "white",
+        "markeredgecolor": color,
+    }
+
+
+def clipped_band(mean: list[float], half: list[float]) -> tuple[list[float], list[float]]:
+    """The band mean -/+ half, within [0, 1]."""
+    return ([max(0.0, m - h) for m, h in zip(mean, half, strict=True)],
+            [min(1.0, m + h) for m, h in zip(mean, half, strict=True)])  # fmt: skip
 
 
 def available() -> bool:
@@ -39,26 +55,20 @@ def _plt() -> Any:
     return plt
 
 
-def _band(ax: Any, c: Curve, which: str, color: Any, ls: str, label: str) -> None:
+def _band(ax: Any, c: Curve, which: str, color: Any, policy: str, label: str) -> None:
     stats = c.xi if which == "xi" else c.theta
     mean = [s.mean for s in stats]
     half = [s.half_width() if s.n > 1 else 0.0 for s in stats]  # one seed: no band
-    ax.plot(c.x, mean, ls, color=color, marker="o", ms=3, label=label)
-    ax.fill_between(
-        c.x,
-        [m - h for m, h in zip(mean, half, strict=True)],
-        [m + h for m, h in zip(mean, half, strict=True)],
-        color=color,
-        alpha=0.2,
-        lw=0,
-    )
+    ax.plot(c.x, mean, STYLE[policy], color=color, ms=4, label=label, **_marks(policy, color))
+    low, high = clipped_band(mean, half)
+    ax.fill_between(c.x, low, high, color=color, alpha=0.2, lw=0)
 
 
 def _k_axes(ax: Any, ylabel: str) -> None:
     ax.set_xlabel("degree of connectivity k")
     ax.set_ylabel(ylabel)
     ax.grid(alpha=0.3)
-    ax.legend(fontsize=7, ncol=2)
+    ax.legend(fontsize=7, ncol=2, **LEGEND)
 
 
 def fig_speed(plt: Any, t: Table, g: Grid, which: str) -> Any:
@@ -72,7 +82,7 @@ def fig_speed(plt: Any, t: Table, g: Grid, which: str) -> Any:
                 t.over_k(p, v, 1, M_MAIN, g.ks),
                 which,
                 color,
-                STYLE[p],
+                p,
                 f"{LABEL[p]}, v_o/v_a={v / V_AGENT:g}",
             )
     _k_axes(ax, "tracking performance Ξ" if which == "xi" else "engagement ratio Θ")
@@ -89,7 +99,7 @@ def fig_targets(plt: Any, t: Table, g: Grid) -> Any:
     for i, j in enumerate(g.targets):
         color = cmap(i / max(1, len(g.targets) - 1) * 0.8)
         for p in POLICIES:
-            _band(ax, t.over_k(p, V_MAIN, j, M_MAIN, g.ks), "xi", color, STYLE[p], f"{LABEL[p]}, J={j}")
+            _band(ax, t.over_k(p, V_MAIN, j, M_MAIN, g.ks), "xi", color, p, f"{LABEL[p]}, J={j}")
     _k_axes(ax, "tracking performance Ξ")
     ax.set_title(f"J targets, v_o = {V_MAIN}, M = {M_MAIN}", fontsize=9)
     return fig
@@ -100,13 +110,13 @@ def _m_axes(ax: Any, ylabel: str) -> None:
     ax.set_xlabel("memory length M (steps)")
     ax.set_ylabel(ylabel)
     ax.grid(alpha=0.3)
-    ax.legend(fontsize=8)
+    ax.legend(fontsize=8, **LEGEND)
 
 
 def fig_memory(plt: Any, t: Table, g: Grid, which: str) -> Any:
     fig, ax = plt.subplots(figsize=(6, 4.2))
     for p, color in zip(POLICIES, ("C3", "C0"), strict=True):
-        _band(ax, t.over_m(p, V_MAIN, 1, g.memories, K_MEMORY), which, color, STYLE[p], LABEL[p])
+        _band(ax, t.over_m(p, V_MAIN, 1, g.memories, K_MEMORY), which, color, p, LABEL[p])
     _m_axes(ax, "tracking performance Ξ" if which == "xi" else "engagement ratio Θ")
     ax.set_title(f"Single target, k = {K_MEMORY}, v_o = {V_MAIN}", fontsize=9)
     return fig
@@ -120,21 +130,14 @@ def fig_memory_k(plt: Any, t: Table, g: Grid) -> Any:
         for p in POLICIES:
             c = t.over_k(p, V_MAIN, 1, m, g.ks)
             ax.plot(
-                c.x,
-                c.xi_mean,
-                STYLE[p],
-                color=color,
-                marker="o",
-                ms=2,
-                label=f"M={m}" if p == "nonevasive" else None,
+                c.x, c.xi_mean, STYLE[p], color=color, ms=3, label=f"M={m}, {LABEL[p]}", **_marks(p, color)
             )
     _k_axes(ax, "tracking performance Ξ")
     ax.set_title("Ξ over (M, k): non-evasive solid, evasive dashed", fontsize=9)
     for p, color in zip(POLICIES, ("C3", "C0"), strict=True):
         pairs = claims.kstar_over_m(t, g, p)
-        ax2.plot(
-            [m for m, _ in pairs], [k for _, k in pairs], STYLE[p], color=color, marker="s", label=LABEL[p]
-        )
+        ax2.plot([m for m, _ in pairs], [k for _, k in pairs], STYLE[p], color=color, label=LABEL[p],
+                 **_marks(p, color))  # fmt: skip
     _m_axes(ax2, "optimal connectivity k*")
     ax2.set_title("k* (refined argmax of Ξ over k) against M", fontsize=9)
     return fig
@@ -205,8 +208,15 @@ FIGURES: dict[str, tuple[str, Callable[[Any, Table, Grid], Any]]] = {
 }
 
 
-def draw_all(t: Table, g: Grid, robots: RobotExperiment | None, out_dir: Path) -> dict[str, Path]:
-    """Write every figure; returns name -> file. Raises ImportError without matplotlib."""
+def draw_all(
+    t: Table,
+    g: Grid,
+    robots: RobotExperiment | None,
+    out_dir: Path,
+    on_figure: Callable[[int, int, str], None] | None = None,
+) -> dict[str, Path]:
+    """Write every figure; returns name -> file; `on_figure(q, n, name)` as
+    each is begun (the report's progress). Raises ImportError without matplotlib."""
     plt = _plt()
     out_dir.mkdir(parents=True, exist_ok=True)
     written: dict[str, Path] = {}
@@ -215,7 +225,9 @@ def draw_all(t: Table, g: Grid, robots: RobotExperiment | None, out_dir: Path) -
     ]
     if robots is not None and robots.with_memory and robots.without_memory:
         jobs.append(("robots_paths", lambda: fig_robots(plt, robots)))
-    for name, make in jobs:
+    for q, (name, make) in enumerate(jobs, start=1):
+        if on_figure is not None:
+            on_figure(q, len(jobs), name)
         fig = make()
         fig.tight_layout()
         path = out_dir / f"{name}.png"

@@ -2,7 +2,8 @@
 
 The report only formats: numbers come from `data`, `claims` and `robots`,
 and the text around them states how they were obtained (grid, thresholds,
-estimators), so a reader can redo every verdict by hand from the tables.
+estimators), so a reader can redo every verdict by hand from the tables
+(docs/reproduction.md, "Reading the report").
 """
 
 from __future__ import annotations
@@ -27,9 +28,10 @@ from zswarm.repro.plan import (
     V_MAIN,
     Grid,
     Plan,
+    Variant,
     base_params,
 )
-from zswarm.repro.robots import RobotExperiment, RobotSetup
+from zswarm.repro.robots import FOLLOW_FRACTION, RobotExperiment, RobotSetup
 from zswarm.repro.stats import Summary, summarise
 
 LABEL = {"nonevasive": "non-ev.", "evasive": "evasive"}
@@ -55,6 +57,77 @@ class Sensitivity:
     """Robot tracking under other setups: rows of (label, setup, experiment)."""
 
     rows: list[tuple[str, RobotSetup, RobotExperiment]] = field(default_factory=list)
+
+
+@dataclass(frozen=True)
+class VariantOutcome:
+    """The verdicts under one variant (docs/reproduction.md, "Verdicts under every option").
+
+    grid: the grid its simulations ran on (None: a reading of a claim's
+    words, judged on this report's own runs); runs: its simulations."""
+
+    variant: Variant
+    verdicts: list[cl.Verdict]
+    grid: Grid | None = None
+    runs: int = 0
+
+
+SHORT = {cl.PASS: "PASS", cl.FAIL: "FAIL", cl.INCONCLUSIVE: "inconcl.", cl.NOT_EVALUATED: "—"}
+
+
+def _variants(lines: list[str], verdicts: list[cl.Verdict], outcomes: Sequence[VariantOutcome]) -> None:
+    """The claim x variant table: which verdicts depend on which choice."""
+    if not outcomes:
+        return
+    cols = [("this report", verdicts), *((o.variant.name, o.verdicts) for o in outcomes)]
+    rows = []
+    for i, v in enumerate(verdicts):
+        cells = []
+        for _, vs in cols:
+            got = vs[i].status if i < len(vs) else cl.NOT_EVALUATED
+            cells.append(f"{MARK.get(got, '')} {SHORT[got]}".strip())
+        rows.append([f"{v.number}", *cells])
+    grids = {
+        (g.steps, tuple(g.seeds_for(e) for e in EXPERIMENTS), g.base_seed): g
+        for g in (o.grid for o in outcomes)
+        if g is not None
+    }.values()
+    lines += [
+        "## Verdicts under every option",
+        "",
+        "Each column judges the claims with the same code under one of SPEC's options or one reading of a "
+        "claim's words (`zswarm reproduce --variant NAME`); a verdict that changes along a row depends on "
+        "that choice. Readings of a claim's words (moderate-*) are judged on this report's own runs. "
+        "Options need their own simulations, run on a smaller grid; compare an option's column with "
+        "**defaults**, SPEC's defaults on that same grid, not with this report's column.",
+        "",
+        *_table(["claim", *(name for name, _ in cols)], rows),
+        "",
+    ]
+    for g in grids:
+        seeds = ", ".join(f"{e} {g.seeds_for(e)}" for e in EXPERIMENTS)
+        lines.append(f"- Options' grid: T = {g.steps:,}, seeds per point: {seeds}, base seed {g.base_seed}.")
+    for o in outcomes:
+        where = f"{o.runs} simulations" if o.grid is not None else "this report's runs"
+        lines.append(f"- **{o.variant.name}**: {o.variant.what} ({where}).")
+    lines.append("")
+    changed = [
+        o
+        for o in outcomes
+        if o.grid is None and [v.status for v in o.verdicts] != [v.status for v in verdicts]
+    ]
+    for o in changed:
+        for v, w in zip(verdicts, o.verdicts, strict=True):
+            if v.status != w.status:
+                lines.append(f"- {o.variant.name}, claim {w.number}: {w.status} ({w.note or w.seen})"[:400])
+    base = next((o for o in outcomes if o.variant.name == "defaults"), None)
+    for o in outcomes:
+        if base is None or o.grid is None or o is base:
+            continue
+        for v, w in zip(base.verdicts, o.verdicts, strict=True):
+            if v.status != w.status:
+                lines.append(f"- {o.variant.name}, claim {w.number}: {w.status} ({w.note or w.seen})"[:400])
+    lines.append("")
 
 
 def _ms(s: Summary, digits: int = 3) -> str:
@@ -133,15 +206,22 @@ def _method(lines: list[str]) -> None:
     lines += [
         "## How the verdicts are computed",
         "",
-        "Each check is one statistic of the seed means (named in its text) with its 95 % interval from "
-        "a bootstrap over seeds: every grid point's seeds are resampled with replacement (deviations scaled "
-        "by sqrt(n / (n - 1)) so that a resampled mean has the variance of the sample mean), the statistic "
-        "is recomputed on each resample, and the interval is the 2.5-97.5 percentile range. **PASS**: the "
+        "Each check is one statistic of the seed means (named in its text) with its 95 % t interval: the "
+        "statistic plus and minus t(df) standard errors. The standard error comes from a bootstrap over "
+        "seeds (every grid point's seeds resampled with replacement, deviations scaled by sqrt(n / (n - 1)) "
+        "so that a resampled mean has the variance of the sample mean, the statistic recomputed on each "
+        "resample); the degrees of freedom are Welch-Satterthwaite's over the grid points the statistic "
+        "depends on, weighted by their shares of its variance. A simulation study of this procedure "
+        "(tools/interval_coverage.py, docs/reproduction.md) shows it holds its level where the percentile "
+        "bootstrap used before did not. **PASS**: the "
         "whole interval is on the side of the threshold the claim states; **FAIL**: it is wholly on the "
         "other side; **INCONCLUSIVE**: it straddles the threshold, so the seeds cannot tell. A claim fails "
         "if any check fails, is inconclusive if none fails and one is inconclusive, and passes otherwise. "
-        "k\\* is the grid argmax of mean Ξ refined to the vertex of the parabola through it and its two "
-        "neighbours in log k (the grid end when the argmax is an end). Tables give mean ± the half-width of "
+        "k\\* is read on a grid of spacing 1 around the optimum: once the grid's runs are in, every integer "
+        "k between the grid neighbours of each compared curve's argmax is run as well (the refinement), and "
+        "k\\* is the argmax refined to the vertex of the parabola through it and its two neighbours in log "
+        "k; the argmax is chosen once from the observed means and its interval is kept inside the k run. "
+        "Tables give mean ± the half-width of "
         "the 95 % t interval of the mean over seeds. The thresholds, fixed in `zswarm/repro/claims.py` "
         "before the full run (docs/reproduction.md gives the reading of each claim):",
         "",
@@ -249,12 +329,38 @@ def _robots(
                     "World), redrawn while a robot is within rho: the paper's robots had to encounter the "
                     "target, so no run begins with it already found",
                 ],
-                ["runs", f"{s.runs} per condition, distinct seeds", "the paper"],
+                [
+                    "strategy lengths",
+                    f"a_R,min = {p.a_r_min * s.unit_m:.2f} m, a_R,max = {p.a_r_max * s.unit_m:.2f} m, "
+                    f"waypoint radius {p.waypoint_radius * s.unit_m:.2f} m"
+                    + (
+                        " (the simulations' fractions of L)"
+                        if s.length_scale == "arena"
+                        else " (kept in rho)"
+                    ),
+                    "the simulations' 2, 12 and 1.5 of an arena of 25, scaled to this arena as the paper's "
+                    "robots scaled the simulated swarm down (kept in rho, a_R,max = 9 m would be almost "
+                    "twice a 5 m arena: the sensitivity table has that row)",
+                ],
+                [
+                    "target before its first contact",
+                    "waypoints" if s.target_before_contact == "waypoints" else "coasts (the simulations')",
+                    "the paper: the target follows waypoints until it encounters a robot, then evades "
+                    "(Params.evasive_start)",
+                ],
+                [
+                    "runs",
+                    f"{s.runs} per condition, paired: run i of both conditions has the same seed "
+                    "(robot starts, target start, noise)",
+                    "the paper's count; the pairing is this reproduction's: the target start's variance "
+                    "cancels",
+                ],
             ],
         ),
         "",
         "No value was adjusted to the results; the sensitivity table below shows how Table 1 moves with the "
-        "latency, the turn rate and where the target starts.",
+        "latency, the turn rate, where the target starts, the arena's size (not in the paper), the "
+        "strategy's lengths kept in rho and a target that coasts from the start.",
         "",
     ]
     w, o = exp.percent(True), exp.percent(False)
@@ -278,11 +384,13 @@ def _robots(
         f"| **mean ± sd** | **{so.mean:.1f} ± {so.sd:.1f}** | | | **{sw.mean:.1f} ± {sw.sd:.1f}** | | |",
         "",
     ]
-    if exp.welch is not None:
+    if exp.paired is not None and exp.welch is not None:
         lines.append(
-            f"Welch's t-test (two-sided): t = {exp.welch.t:.3f}, df = {exp.welch.df:.2f}, **p = "
-            f"{exp.welch.p:.3g}**. "
+            f"Paired t-test over the runs (two-sided, claim 10's test): t = {exp.paired.t:.3f}, df = "
+            f"{exp.paired.df:.0f}, **p = {exp.paired.p:.3g}** (Welch's unpaired test, for comparison: p = "
+            f"{exp.welch.p:.3g})."
         )
+    lines += ["", *_remain(exp), ""]
     tsp = [r.target_speed for r in exp.with_memory + exp.without_memory]
     rsp = [r.robot_speed for r in exp.with_memory + exp.without_memory]
     lines += [
@@ -313,7 +421,8 @@ def _robots(
                     str(st.runs),
                     f"{a.mean:.1f} ± {a.sd:.1f}",
                     f"{b.mean:.1f} ± {b.sd:.1f}",
-                    f"{ex.welch.p:.3g}" if ex.welch else "—",
+                    f"{ex.paired.p:.3g}" if ex.paired else "—",
+                    f"{100 * ex.following(False):.0f} / {100 * ex.following(True):.0f}",
                 ]
             )
         lines += _table(
@@ -325,11 +434,32 @@ def _robots(
                 "runs",
                 "without memory %",
                 "with memory %",
-                "Welch p",
+                "paired p",
+                "follows % (without / with)",
             ],
             srows,
         )
         lines.append("")
+
+
+def _remain(exp: RobotExperiment) -> list[str]:
+    """Whether the memoryless robots "remain in place" as the paper's did."""
+    n = len(exp.without_memory)
+    return [
+        f"**Do memoryless robots remain in place?** The paper's robots without memory \"tended to remain in "
+        f'place even when the target had been encountered". Here the swarm *follows* the target (covers it '
+        f"at least {100 * FOLLOW_FRACTION:.0f} % of the ticks after its first contact) in "
+        f"**{100 * exp.following(False):.0f} %** of the {n} runs without memory and "
+        f"{100 * exp.following(True):.0f} % with; the robots met the target in {exp.met(False)} and "
+        f"{exp.met(True)} of the runs, and moved at {100 * exp.speed_after(False):.2f} cm/s without memory "
+        f"and {100 * exp.speed_after(True):.2f} cm/s with after the first contact. "
+        + (
+            "So the memoryless robots here mostly do not remain in place: they follow the target, the "
+            "opposite of the paper's mechanism; nothing was tuned to change that."
+            if exp.following(False) >= 0.5
+            else "So the memoryless robots here mostly lose the target once met, as the paper's did."
+        )
+    ]
 
 
 def write_csv(path: Path, records: Sequence[dict[str, Any]]) -> None:
@@ -475,13 +605,17 @@ def _drivers(
             f"over 60 %, set by whether the robots find the target early; with so two-peaked an outcome "
             f"{n} runs a condition cannot resolve the difference"
         )
-        big = [e for _, _, e in (sensitivity.rows if sensitivity else []) if len(e.without_memory) > n]
-        if big and (welch := big[-1].welch) is not None:
+        big = [
+            e
+            for label, _, e in (sensitivity.rows if sensitivity else [])
+            if label.startswith("chosen setup") and len(e.without_memory) > n
+        ]
+        if big and (welch := big[-1].paired) is not None:
             e = big[-1]
             without, with_ = statistics.mean(e.percent(False)), statistics.mean(e.percent(True))
             text += (
                 f"; with {len(e.without_memory)} runs a condition memory helps clearly "
-                f"({without:.1f} % without against {with_:.1f} % with, Welch p = {welch.p:.2g}: "
+                f"({without:.1f} % without against {with_:.1f} % with, paired p = {welch.p:.2g}: "
                 f"the sensitivity table)"
             )
         out[10] = text + "."
@@ -512,7 +646,7 @@ def _paper_numbers(t: Table, g: Grid, robots: RobotExperiment | None) -> list[st
     ]
     if robots is not None and robots.with_memory and robots.without_memory:
         o, w = summarise(robots.percent(False)), summarise(robots.percent(True))
-        p = f"p = {robots.welch.p:.2g}" if robots.welch is not None else "p: —"
+        p = f"paired p = {robots.paired.p:.2g}" if robots.paired is not None else "p: —"
         rows.append(
             [
                 "robots: tracking without / with memory",
@@ -548,6 +682,7 @@ def render(
     figures: dict[str, Path] | None,
     figures_note: str,
     info: RunInfo,
+    variants: Sequence[VariantOutcome] = (),
 ) -> str:
     g = plan.grid
     draws = cl.Draws(table)
@@ -582,6 +717,7 @@ def render(
         "",
     ]
     _verdicts(lines, verdicts)
+    _variants(lines, verdicts, variants)
     lines += _departures(g)
     lines += _paper_numbers(table, g, robots)
     lines += ["## Figures and data", ""]
@@ -640,7 +776,7 @@ def render(
         "Figure 6 — tracking over (M, k) and k*(M)",
         "fig6_memory_k",
         figures,
-        f"Ξ by k for each M (v_o = {V_MAIN}); the last row is k\\* [95 % bootstrap interval].",
+        f"Ξ by k for each M (v_o = {V_MAIN}); the last row is k\\* [95 % t interval].",
     )
     lines += _k_table(table, g, mkcols, "xi", draws)
     _figure(

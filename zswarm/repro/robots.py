@@ -1,46 +1,14 @@
 """The robot experiment (claim 10): six differential-drive robots, a virtual evasive target.
 
-Strategy and target are the core's pure rules, unchanged (`sight`,
-`shared_memory`, `decide`, `move_targets`, `contact_d2`, `coverage`), in the
-order of `zswarm.core.step`. What differs is what a real robot adds around
-them: the loop through which poses and commands travel, the body that turns
-and accelerates at a finite rate, and the noise of self-localisation.
-
-Units. One length unit is rho (0.75 m), so the strategy's length constants
-(a_R,min = 2 and a_R,max = 12, the target's waypoint radius 1.5) keep the geometry they
-have relative to rho in the simulations; one tick is 1 / tick_hz seconds. At
-the default 4/3 Hz a tick is 0.75 s, the robot's 0.1 m/s is exactly the
-simulator's v_a = 0.1 rho per step, and M = 15 s is 20 ticks, the paper's
-default memory. Another tick rate converts speeds, memory and duration but
-keeps the strategy's per-tick constants (delta_track, delta_explore,
-t_limit, t_evade, waypoint period), so it is a variant of the strategy.
-
-One tick, in the paper's set-up (its robots self-localise and send their
-poses to a central computer that moves the virtual target and tells the
-robots within rho where it is):
-
-1. Localisation: every robot's reported position is its true position plus
-   Gaussian noise (`report_positions`; a run draws all its ticks' noise at
-   once, `report_jitter`). Everything the experiment computes (the target's
-   flight, coverage, sightings, neighbours, repulsion) uses the reported
-   positions, as the target computer and the robots only ever had those.
-   Coverage is therefore counted as the target computer counted it.
-2. Steps 1 to 8 of docs/strategy.md with the reported positions.
-3. The command each robot decided enters the loop and reaches its wheels
-   `latency_s` later (`CommandLine`); until then the previous command drives.
-4. The body (`zswarm.body.diffdrive`, shared with the agent processes'
-   simulated robots): it turns toward the active command's direction within
-   its turn-rate and angular-acceleration limits and drives forward within
-   its acceleration limit and v_a, never sideways. The strategy keeps the
-   velocity it commanded (as the core keeps it through the wall clamp).
-
-Odometric drift is not modelled: with a virtual target the whole experiment
-lives in the robots' own reported frame, so a drift common to a robot's
-reports moves nothing the experiment measures; the paper also kept its runs
-short so that drift stayed small. What remains is the report's jitter.
-
-Every value is a named constant with its source (below, and the robots' own in
-zswarm.body.diffdrive), none fitted to Table 1.
+Strategy and target are the core's phases 1 to 8, unchanged and in their
+order (`zswarm.core.phases.decide_step`); phase 9 is the robots' own: the
+command loop's latency (`CommandLine`), the body (`zswarm.body.diffdrive`)
+and the noise of self-localisation (`report_positions`). The strategy's
+lengths are scaled to the arena (`length_scale`), the target follows
+waypoints until its first contact, and runs are paired by seed across the
+two conditions. Every value is a named constant with its source (below, and
+the robots' own in zswarm.body.diffdrive), none fitted to Table 1. Its units
+and one tick are docs/reproduction.md, "The robot experiment".
 """
 
 from __future__ import annotations
@@ -49,7 +17,7 @@ import math
 import time
 from collections.abc import Callable, Sequence
 from dataclasses import asdict, dataclass, replace
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING, Any, Literal
 
 import numpy as np
 
@@ -72,12 +40,11 @@ from zswarm.body.diffdrive import (
 )
 from zswarm.body.diffdrive import DriveState as Body
 from zswarm.core import rng
-from zswarm.core.agents import Candidates, decide, shared_memory, sight
+from zswarm.core.phases import decide_step
 from zswarm.core.seeds import derive_seed
-from zswarm.core.state import F64, Agents, Targets, initial_world
-from zswarm.core.targets import contact_d2, coverage, move_targets
+from zswarm.core.state import F64, Agents, Targets, World, initial_world
 from zswarm.params import ParamError, Params
-from zswarm.repro.stats import WelchResult, summarise, welch_t_test
+from zswarm.repro.stats import WelchResult, paired_t_test, summarise, welch_t_test
 
 if TYPE_CHECKING:
     from zswarm.sim.executors import Executor
@@ -95,6 +62,20 @@ TARGET_SPEED_M_S = 0.05  # the target's average speed
 MEMORY_S = 15.0
 DURATION_S = 120.0  # "approximately 2 minutes"
 RUNS = 10
+# Not in the paper: an indoor open area; the sensitivity table varies it.
+ARENA_M = 5.0
+# The simulations' arena in their own units: the strategy's lengths are fractions of it.
+SIM_ARENA = 25.0
+# A run in which the swarm "follows" the target: after its first contact the
+# target is covered at least this fraction of the time. The paper's
+# memoryless robots "tended to remain in place even when the target had
+# been encountered": they would not.
+FOLLOW_FRACTION = 0.5
+# What a strategy option may not set in the robot experiment: the set-up decides it.
+SETUP_DECIDES = frozenset(
+    {"n_agents", "k", "arena", "rho", "v_agent", "v_target", "memory", "policy", "centre_radius", "steps",
+     "seed", "a_r_min", "a_r_max", "waypoint_radius", "placement", "evasive_start"}
+)  # fmt: skip
 
 
 @dataclass(frozen=True)
@@ -104,12 +85,16 @@ class RobotSetup:
     target_start_m: None starts the target uniformly in the arena but out of
     every robot's reach (the paper's robots had to find it); a distance starts
     it that far from the arena centre, where the robots start, in a uniformly
-    random direction.
+    random direction. length_scale: how the strategy's lengths follow the
+    arena (module docstring). target_before_contact: the evasive target's
+    motion before its first contact (Params.evasive_start). options: other
+    strategy options every run sets (a variant's), not what the set-up
+    decides (SETUP_DECIDES).
     """
 
     n_robots: int = N_ROBOTS
     k: int = K_ROBOTS
-    arena_m: float = 5.0
+    arena_m: float = ARENA_M
     rho_m: float = RHO_M
     robot_speed: float = ROBOT_SPEED_M_S
     target_speed: float = TARGET_SPEED_M_S
@@ -125,6 +110,9 @@ class RobotSetup:
     turn_accel_rad_s2: float = TURN_ACCEL_RAD_S2
     position_noise_m: float = POSITION_NOISE_M
     target_start_m: float | None = None
+    length_scale: Literal["arena", "rho"] = "arena"
+    target_before_contact: Literal["waypoints", "coast"] = "waypoints"
+    options: tuple[tuple[str, Any], ...] = ()
 
     def __post_init__(self) -> None:
         def need(ok: bool, what: str) -> None:
@@ -144,6 +132,14 @@ class RobotSetup:
                 0 <= self.target_start_m <= self.arena_m / 2,
                 f"target_start_m={self.target_start_m} must be in [0, arena_m / 2]",
             )
+        need(self.length_scale in ("arena", "rho"), f"length_scale={self.length_scale!r}: arena or rho")
+        need(
+            self.target_before_contact in ("waypoints", "coast"),
+            f"target_before_contact={self.target_before_contact!r}: waypoints or coast",
+        )
+        taken = sorted({name for name, _ in self.options} & SETUP_DECIDES)
+        need(not taken, f"options may not set {', '.join(taken)}: the set-up decides it")
+        self.params(True, 0)  # every derived parameter (and option) valid
 
     @property
     def unit_m(self) -> float:
@@ -172,21 +168,36 @@ class RobotSetup:
             substeps=self.substeps, position_noise_m=self.position_noise_m,
         )  # fmt: skip
 
+    def length_factor(self) -> float:
+        """The strategy's lengths (a_R, waypoint radius) in units per simulation length unit."""
+        if self.length_scale == "rho":
+            return 1.0
+        return self.arena_m / SIM_ARENA / self.unit_m
+
     def params(self, memory: bool, seed: int) -> Params:
-        return Params(
-            n_agents=self.n_robots,
-            k=self.k,
-            arena=self.arena_m / self.unit_m,
-            rho=self.rho_m / self.unit_m,
-            v_agent=self.per_tick(self.robot_speed),
-            v_target=self.per_tick(self.target_speed),
-            memory=self.ticks(self.memory_s) if memory else 0,
-            policy="evasive",
-            placement="centre",
-            centre_radius=self.centre_radius_m / self.unit_m,
-            steps=self.ticks(self.duration_s),
-            seed=seed,
-        )
+        sim, f = Params(), self.length_factor()
+        try:
+            return Params(
+                n_agents=self.n_robots,
+                k=self.k,
+                arena=self.arena_m / self.unit_m,
+                rho=self.rho_m / self.unit_m,
+                v_agent=self.per_tick(self.robot_speed),
+                v_target=self.per_tick(self.target_speed),
+                memory=self.ticks(self.memory_s) if memory else 0,
+                a_r_min=sim.a_r_min * f,
+                a_r_max=sim.a_r_max * f,
+                waypoint_radius=sim.waypoint_radius * f,
+                policy="evasive",
+                evasive_start=self.target_before_contact,
+                placement="centre",
+                centre_radius=self.centre_radius_m / self.unit_m,
+                steps=self.ticks(self.duration_s),
+                seed=seed,
+                **dict(self.options),
+            )
+        except (ParamError, TypeError) as exc:
+            raise ParamError(f"robot setup: {exc}") from None
 
     def to_dict(self) -> dict[str, Any]:
         return asdict(self)
@@ -236,6 +247,14 @@ class RobotRun:
     path_x: F64 | None = None  # (T + 1, n, 2) true robot positions in metres (if recorded)
     path_y: F64 | None = None  # (T + 1, 2) target positions in metres
     target_start_m: float = math.nan  # distance of the target's start from the arena centre
+    first_contact: int = -1  # the first tick the target was covered (-1: never)
+    covered_after: float = math.nan  # fraction of the ticks from the first contact on that were covered
+    robot_speed_after: float = math.nan  # mean robot speed from the first contact on, m/s
+
+    @property
+    def follows(self) -> bool:
+        """The swarm followed the target once it had met it (FOLLOW_FRACTION)."""
+        return self.first_contact >= 0 and self.covered_after >= FOLLOW_FRACTION
 
 
 def run_robots(setup: RobotSetup, memory: bool, seed: int, record: bool = False) -> RobotRun:
@@ -260,30 +279,32 @@ def run_robots(setup: RobotSetup, memory: bool, seed: int, record: bool = False)
     line = CommandLine(n, setup.substeps, setup.delay_substeps())
     noise = report_jitter(setup, seed, n, params.steps)
     covered = engaged = 0
-    target_dist = robot_dist = 0.0
+    first, covered_from_first = -1, 0
+    target_dist = robot_dist = robot_dist_after = 0.0
     xs, ys = [body.x.copy()], [tg.y[0].copy()]
     for t in range(params.steps):
         # Localisation: the strategy and the target computer see the reports.
         a = replace(a, x=body.x.copy() if noise is None else body.x + noise[t])
-        # 1. The target sees the robots, coverage is recorded, it moves.
-        d2 = contact_d2(tg.y, a.x)
-        covered += int(coverage(d2, params).sum())
-        new_tg = move_targets(tg, a.x, d2, t, params)
-        target_dist += float(np.hypot(*(new_tg.y[0] - tg.y[0])))
-        tg = new_tg
-        # 2. Engagement as left by the last tick.
-        engaged += int(a.tracking.sum())
-        # 3-8. The core's strategy, unchanged.
-        p_self, t_self = sight(a.x, a.p_self, a.t_self, tg.y, t, params)
-        a = replace(a, p_self=p_self, t_self=t_self)
-        share_p, share_t = shared_memory(a.p_self, a.t_self, a.p_att, a.t_att, t, params)
-        a = decide(a, Candidates(ids=a.ids, x=a.x, share_p=share_p, share_t=share_t), t, params)
+        # 1-8. The core's phases, unchanged.
+        d = decide_step(World(t, a, tg), params)
+        hit = int(d.facts.covered.sum())
+        covered += hit
+        if first < 0 and hit:
+            first = t
+        if first >= 0:
+            covered_from_first += hit
+        engaged += d.facts.engaged
+        target_dist += float(np.hypot(*(d.targets.y[0] - tg.y[0])))
+        a, tg = d.agents, d.targets
         # 9. The command travels the loop; the bodies follow what reaches their wheels.
         line.issue(a.v)
         before = body.x
         for course, count in line.spans(t * setup.substeps, setup.substeps):
             body = drive_substeps(body, course, count, lim)
-        robot_dist += float(np.hypot(body.x[:, 0] - before[:, 0], body.x[:, 1] - before[:, 1]).sum())
+        moved = float(np.hypot(body.x[:, 0] - before[:, 0], body.x[:, 1] - before[:, 1]).sum())
+        robot_dist += moved
+        if first >= 0:
+            robot_dist_after += moved
         if record:
             xs.append(body.x.copy())
             ys.append(tg.y[0].copy())
@@ -298,24 +319,48 @@ def run_robots(setup: RobotSetup, memory: bool, seed: int, record: bool = False)
         path_x=np.array(xs) * setup.unit_m if record else None,
         path_y=np.array(ys) * setup.unit_m if record else None,
         target_start_m=float(np.hypot(*(y0 - params.arena / 2))) * setup.unit_m,
+        first_contact=first,
+        covered_after=covered_from_first / (params.steps - first) if first >= 0 else math.nan,
+        robot_speed_after=(
+            robot_dist_after * setup.unit_m * setup.tick_hz / (params.steps - first) / params.n_agents
+            if first >= 0
+            else math.nan
+        ),
     )
 
 
 @dataclass(frozen=True)
 class RobotExperiment:
+    """Runs of both conditions, paired: with_memory[i] and without_memory[i] share a seed."""
+
     setup: RobotSetup
     with_memory: list[RobotRun]
     without_memory: list[RobotRun]
     welch: WelchResult | None  # None with fewer than 2 runs per condition
     wall_s: float  # the runs' own seconds, summed (they may have run side by side)
+    paired: WelchResult | None = None  # the paired t-test (the claim's), None below 2 runs
 
     def percent(self, memory: bool) -> list[float]:
         return [100 * r.tracking for r in (self.with_memory if memory else self.without_memory)]
 
+    def following(self, memory: bool) -> float:
+        """The fraction of runs in which the swarm followed the target (RobotRun.follows)."""
+        runs = self.with_memory if memory else self.without_memory
+        return sum(r.follows for r in runs) / len(runs) if runs else math.nan
 
-def robot_seed(base_seed: int, memory: bool, run: int) -> int:
-    """Distinct recorded seeds: each run of each condition gets its own."""
-    return derive_seed(base_seed, {"experiment": "robots", "memory": memory}, run)
+    def speed_after(self, memory: bool) -> float:
+        """Mean robot speed after the first contact, m/s, over the runs with one."""
+        runs = [r for r in (self.with_memory if memory else self.without_memory) if r.first_contact >= 0]
+        return summarise([r.robot_speed_after for r in runs]).mean if runs else math.nan
+
+    def met(self, memory: bool) -> int:
+        """Runs in which the robots met the target at all."""
+        return sum(r.first_contact >= 0 for r in (self.with_memory if memory else self.without_memory))
+
+
+def robot_seed(base_seed: int, run: int) -> int:
+    """Run `run`'s seed, the same in both conditions (the runs are paired)."""
+    return derive_seed(base_seed, {"experiment": "robots"}, run)
 
 
 # One robot run of a batch: (setup, memory, seed, record).
@@ -341,7 +386,7 @@ def experiments(
     changes nothing in the results; `on_run` is called as each ends.
     """
     jobs: list[RobotJob] = [
-        (setup, mem, robot_seed(base_seed, mem, i), i == 0)
+        (setup, mem, robot_seed(base_seed, i), i == 0)
         for setup in setups
         for mem in (True, False)
         for i in range(setup.runs)
@@ -359,8 +404,10 @@ def experiments(
         first += 2 * setup.runs
         runs = [r for r, _ in mine]
         exp = RobotExperiment(setup, runs[: setup.runs], runs[setup.runs :], None, sum(s for _, s in mine))
-        welch = welch_t_test(exp.percent(True), exp.percent(False)) if setup.runs >= 2 else None
-        out.append(replace(exp, welch=welch))
+        if setup.runs >= 2:
+            w, o = exp.percent(True), exp.percent(False)
+            exp = replace(exp, welch=welch_t_test(w, o), paired=paired_t_test(w, o))
+        out.append(exp)
     return out
 
 
@@ -370,5 +417,13 @@ def experiment(setup: RobotSetup, base_seed: int = 0) -> RobotExperiment:
 
 def summary_line(exp: RobotExperiment) -> str:
     w, o = summarise(exp.percent(True)), summarise(exp.percent(False))
-    p = f", Welch p = {exp.welch.p:.2g}" if exp.welch else ""
-    return f"robots: {o.mean:.1f} +- {o.sd:.1f} % without memory, {w.mean:.1f} +- {w.sd:.1f} % with{p}"
+    p = f", paired p = {exp.paired.p:.2g}" if exp.paired else ""
+    follow = (
+        f"; the swarm follows the target in {100 * exp.following(False):.0f} % of runs without memory, "
+        f"{100 * exp.following(True):.0f} % with"
+        if exp.with_memory
+        else ""
+    )
+    return (
+        f"robots: {o.mean:.1f} +- {o.sd:.1f} % without memory, {w.mean:.1f} +- {w.sd:.1f} % with{p}{follow}"
+    )

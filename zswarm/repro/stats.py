@@ -1,14 +1,16 @@
-"""Small statistics without scipy: summaries, t intervals, Welch's t-test,
-Spearman's rho, and the bootstrap over seeds the claims are judged with.
+"""Small statistics without scipy: summaries, t intervals, Welch's and the
+paired t-test, Spearman's rho, and the intervals the claims are judged with.
 
 The Student t distribution's CDF comes from the regularized incomplete beta
 function, I_x(a, b), evaluated by its continued fraction with the modified
 Lentz method (Numerical Recipes, 3rd ed., section 6.4; DLMF 8.17.22). The
-tests check it against published table values.
+tests check it against published table values. docs/reproduction.md, "How
+each claim is judged".
 """
 
 from __future__ import annotations
 
+import functools
 import hashlib
 import math
 from collections.abc import Sequence
@@ -180,17 +182,39 @@ def spearman(x: Sequence[float], y: Sequence[float]) -> float:
     return sxy / math.sqrt(sxx * syy)
 
 
+def paired_t_test(a: Sequence[float], b: Sequence[float]) -> WelchResult:
+    """The paired t-test of mean(a - b) == 0, two-sided (a[i] and b[i] share run i's seed).
+
+    Returned as a WelchResult (t, df = n - 1, p)."""
+    if len(a) != len(b) or len(a) < 2:
+        raise ValueError(
+            f"the paired t-test needs two samples of equal length >= 2, got {len(a)} and {len(b)}"
+        )
+    d = summarise([x - y for x, y in zip(a, b, strict=True)])
+    if d.sd == 0.0:
+        return WelchResult(
+            0.0 if d.mean == 0 else math.copysign(math.inf, d.mean), d.n - 1.0, float(d.mean == 0)
+        )
+    t = d.mean / d.se
+    return WelchResult(t, d.n - 1.0, t_sf_two_sided(t, d.n - 1.0))
+
+
 @dataclass(frozen=True)
 class Estimate:
-    """A statistic of the seed means with its bootstrap interval."""
+    """A statistic of the seed means with its interval (and, for a t interval, its se and df)."""
 
     value: float  # the statistic of the observed means
     lo: float
     hi: float
+    se: float = math.nan
+    df: float = math.nan
 
     @property
     def known(self) -> bool:
         return not any(math.isnan(x) for x in (self.value, self.lo, self.hi))
+
+    def covers(self, truth: float) -> bool:
+        return self.known and self.lo <= truth <= self.hi
 
     def text(self, digits: int = 3) -> str:
         if math.isnan(self.value):
@@ -209,11 +233,9 @@ def bootstrap_means(values: Sequence[float] | np.ndarray, n_boot: int, seed: int
     Resampling is over the seeds of one grid point. The deviations from the
     mean are scaled by sqrt(n / (n - 1)) first, so the resampled means have
     the variance s^2 / n of the sample mean instead of the plain bootstrap's
-    (n - 1) / n of it: with the three to ten seeds of a grid point the plain
-    bootstrap would claim too much certainty. With one value there is no
-    spread to resample: rows 1.. are nan. The generator is seeded by `seed`
-    and `label` (the point), so the result does not depend on which point
-    was resampled first.
+    (n - 1) / n of it. With one value there is no spread to resample: rows
+    1.. are nan. The generator is seeded by `seed` and `label` (the point),
+    so the result does not depend on which point was resampled first.
     """
     x = np.asarray(values, dtype=float)
     n = len(x)
@@ -231,11 +253,96 @@ def bootstrap_means(values: Sequence[float] | np.ndarray, n_boot: int, seed: int
     return out
 
 
-def interval(draws: np.ndarray, level: float = 0.95) -> Estimate:
-    """Estimate from a statistic computed row-wise: row 0 observed, rows 1.. resampled.
+# How far one point's mean is moved, in its standard errors, to read a
+# statistic's dependence on it (its linearisation, for the degrees of freedom).
+NUDGE = 1e-3
 
-    Percentile interval; nan when any resample is nan (a point with one seed)."""
-    rest = draws[1:]
+
+@dataclass(frozen=True)
+class Layout:
+    """The rows of a point's draws: row 0 the observed mean, rows 1..n_boot the
+    bootstrap, then one row per point p of the table with p's mean moved by
+    NUDGE standard errors (every other point's row there is its mean).
+
+    A statistic computed row-wise on such draws carries, beside its bootstrap,
+    its own linearisation: (row_p - row_0) / NUDGE is its change per standard
+    error of point p, whose square is p's share of the statistic's variance."""
+
+    n_boot: int
+    dof: np.ndarray  # (P,) n_p - 1 of each point (0: one seed)
+
+    @property
+    def points(self) -> int:
+        return len(self.dof)
+
+
+def point_draws(
+    values: Sequence[float] | np.ndarray, layout: Layout, index: int, seed: int, label: str
+) -> np.ndarray:
+    """One point's draws in `layout` (it is point `index` of the table)."""
+    x = np.asarray(values, dtype=float)
+    boot = bootstrap_means(x, layout.n_boot, seed, label)
+    nudged = np.repeat(boot[:1], layout.points, axis=0)
+    if len(x) >= 2:
+        nudged[index] = boot[0] + NUDGE * x.std(axis=0, ddof=1) / math.sqrt(len(x))
+    return np.concatenate([boot, nudged])
+
+
+def welch_df(shares: np.ndarray, dof: np.ndarray) -> float:
+    """Welch-Satterthwaite degrees of freedom of a sum of variance shares with
+    dof[p] degrees of freedom each; shares of points with dof 0 must be 0."""
+    used = shares > 0
+    if not used.any():
+        return math.nan
+    total = float(shares[used].sum())
+    return total * total / float((shares[used] ** 2 / dof[used]).sum())
+
+
+@functools.lru_cache(maxsize=4096)
+def _t_crit(df: float, level: float) -> float:
+    return t_quantile(0.5 + level / 2.0, df)
+
+
+def t_interval(draws: np.ndarray, layout: Layout, level: float = 0.95, fewest: bool = False) -> Estimate:
+    """The statistic (row 0) plus and minus t(df) standard errors.
+
+    The standard error is the sd of the bootstrap rows, which follows the
+    statistic through maxima, argmaxima and ratios. The degrees of freedom
+    are Welch-Satterthwaite's over the points the statistic depends on,
+    weighted by their shares of its linearised variance (`Layout`): with a
+    handful of seeds a point, the t quantile, not the normal one, holds the
+    level. nan bounds when a point has one seed (no spread to judge by)."""
+    value = float(draws[0])
+    boot = draws[1 : layout.n_boot + 1]
+    if len(boot) < 2 or np.isnan(boot).any():
+        return Estimate(value, math.nan, math.nan)
+    se = float(np.std(boot, ddof=1))
+    nudged = draws[layout.n_boot + 1 :]
+    shares = ((nudged - draws[0]) / NUDGE) ** 2 if len(nudged) == layout.points else np.zeros(0)
+    df = welch_df(shares, layout.dof) if len(shares) else math.nan
+    if fewest and len(shares) and (shares > 0).any():
+        # A ratio of differences (k*, the vertex of a parabola) is far from
+        # linear in the means: the fewest degrees of freedom of the points it
+        # depends on, not their Welch-Satterthwaite sum (tools/interval_coverage.py).
+        df = float(layout.dof[shares > 0].min())
+    if math.isnan(df):
+        # The statistic is locally flat in every mean (an argmax at the end of
+        # the grid, say) while its resamples move: the fewest degrees of
+        # freedom of any point, the widest reading.
+        positive = layout.dof[layout.dof > 0]
+        df = float(positive.min()) if len(positive) else math.nan
+    if se == 0.0 or math.isnan(df):
+        return Estimate(value, value, value, se, df)
+    half = _t_crit(round(df, 6), level) * se
+    return Estimate(value, value - half, value + half, se, df)
+
+
+def percentile_interval(draws: np.ndarray, level: float = 0.95, n_boot: int | None = None) -> Estimate:
+    """The percentile bootstrap interval (rows 1..n_boot; all rows after 0 if None).
+
+    Not what the claims are judged with (it covers less than its level with
+    the few seeds of a grid point: tools/interval_coverage.py); kept for that comparison."""
+    rest = draws[1:] if n_boot is None else draws[1 : n_boot + 1]
     if len(rest) == 0 or np.isnan(rest).any():
         return Estimate(float(draws[0]), math.nan, math.nan)
     tail = (1.0 - level) / 2.0 * 100.0

@@ -1,7 +1,8 @@
-"""ROS 2 can see the swarm: rmw_zenoh's keys and tokens, CDR payloads, and the bridge process.
+"""The swarm as ROS 2 sees it: the bridge process (`zswarm ros2-bridge`, docs/ros2.md).
 
-`cdr` encodes the few messages published, `rmw` names them as rmw_zenoh
-does, and `bridge` (`zswarm ros2-bridge`) republishes the world's ticks
-on those keys. Nothing here needs ROS 2 installed; docs/ros2.md says what
-has not been tried against a real one.
+`bridge` republishes the world's ticks and the agents' states on
+rmw_zenoh's keys (poses, TF, markers, /clock) and applies faults asked
+for by ROS 2 service calls; the ROS 2 names and types it uses are
+`zswarm.rmw`'s. Nothing here needs ROS 2 installed; docs/ros2.md says
+what has not been tried against a real one.
 """

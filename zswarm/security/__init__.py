@@ -1,4 +1,5 @@
-"""Security of a deployed swarm: TLS certificates and credentials (`certs`),
+"""Security of a deployed swarm: access-control configs (`acl`, `zswarm acl` in
+`acl_command`), TLS certificates and credentials (`certs`),
 the world's attestation of sightings (`attest`) and the plausibility checks
 on what agents say (`plausible`). docs/deployment.md, section Security.
 

@@ -1,44 +1,46 @@
 """The world's attestation of sightings: agents adopt only sightings the world signed.
 
-Only the world knows where the targets are, so only it can vouch for a
-sighting. With a signing key (`zswarm world --sign-key FILE`) it signs, in
-every Obs, each target it reports to agent i at tick t: an Ed25519
-signature over (swarm, i, t, target position), `sighting_message`. The
-agent keeps the signature of its own sighting and sends it, with the
-sighter's id (the origin), in every State that offers that sighting; an
-agent given the world's public key (`zswarm agent --world-key FILE`) adopts
-a neighbour's offer only if its signature verifies, so a liar with valid
-credentials cannot lure the swarm with a sighting it never made. Under
-share=relay the origin's signature travels with the point, unchanged, and
-through the hub the Bundle carries each State's origin and signature as
-they were (`wire.Bundle.vouchers`).
-
-Cost: one signature per target an agent sees (the world), and one
-verification per distinct offer an agent would adopt (each signature is
-checked once and remembered): an agent checks the offer its decision
-adopts and, only if that one is refused, decides again without it
-(`AttestedDecision`). Honest runs adopt exactly what they adopt unattested,
-so lockstep runs stay equal to the simulator.
-
-Keys are 32 raw bytes written as hex on one line: `world-sign.key` (the
-world's, readable by its owner only) and `world-sign.pub`.
+With a signing key (`zswarm world --sign-key FILE`) the world signs each
+target it reports to agent i at tick t (Ed25519 over `sighting_message`) and
+every Tick it publishes (`Signer.sign_tick`); an agent given the public key
+(`--world-key`) adopts a neighbour's offer only if its signature verifies
+(`AttestedDecision`), and a monitor given it logs only the world's own ticks
+(`Verifier.valid_tick`). docs/deployment.md, "Sightings an agent cannot have
+made" and "Security: keys, records and costs".
 """
 
 from __future__ import annotations
 
 import argparse
 import struct
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
+from dataclasses import replace
 from pathlib import Path
-from typing import TYPE_CHECKING, Any, TypeVar
+from typing import TYPE_CHECKING, Any, Protocol, TypeVar
 
 from zswarm.params import ConfigError
 
 if TYPE_CHECKING:
-    from zswarm.net.split import CandidateRows
-    from zswarm.net.wire import Obs, State
+    from zswarm.wire import Obs, State, Tick
 
 T = TypeVar("T")
+
+
+class CandidateRows(Protocol):
+    """What a decision reads of its candidates (as `zswarm.net.agent_step.CandidateRows`):
+    ids ascending, four numbers a row (x0, x1, offered p0, p1), the offered stamps."""
+
+    ids: Sequence[int]
+    rows: Sequence[float]
+    share_t: Sequence[int]
+
+    def with_share_t(self: R, share_t: Sequence[int]) -> R:
+        """The same rows with these offered stamps."""
+        ...
+
+
+R = TypeVar("R", bound=CandidateRows)
+
 PROOF_BYTES = 64  # an Ed25519 signature
 NONE_STAMP = -(2**62)  # an empty memory slot (as zswarm.core.state.NONE)
 _DOMAIN = b"zswarm sighting 1\x00"
@@ -49,6 +51,16 @@ _CACHE = 4096  # signatures remembered as checked (a few ticks of a large swarm)
 def sighting_message(swarm: str, agent: int, tick: int, y0: float, y1: float) -> bytes:
     """What the world signs: a sighting of the target at (y0, y1) by `agent` at `tick`."""
     return _DOMAIN + swarm.encode() + b"\x00" + _FIELDS.pack(agent, tick, y0, y1)
+
+
+_TICK_DOMAIN = b"zswarm tick 1\x00"
+
+
+def tick_message(swarm: str, unsigned: bytes) -> bytes:
+    """What the world signs of a Tick: its encoding without the signature
+    (`wire.Tick.unsigned`), under the swarm id. Its own domain string: a
+    sighting's signature never passes for a tick's, nor the other way."""
+    return _TICK_DOMAIN + swarm.encode() + b"\x00" + unsigned
 
 
 def new_key_pair() -> tuple[bytes, bytes]:
@@ -90,6 +102,10 @@ class Signer:
     def from_file(cls, path: str | Path, swarm: str) -> Signer:
         return cls(_read_key(path, "--sign-key"), swarm)
 
+    def sign_tick(self, tick: Tick) -> Tick:
+        """The Tick with the world's signature of it (the monitor checks it)."""
+        return replace(tick, proof=self._sign(tick_message(self.swarm, tick.unsigned())))
+
     def attest(self, obs: Obs) -> Obs:
         """The Obs with one signature per target it reports (in place: it is not sent yet)."""
         if obs.targets:
@@ -114,6 +130,16 @@ class Verifier:
     @classmethod
     def from_file(cls, path: str | Path, swarm: str) -> Verifier:
         return cls(_read_key(path, "--world-key"), swarm)
+
+    def valid_tick(self, tick: Tick) -> bool:
+        """Whether the world signed this Tick (one verification; ticks never repeat)."""
+        if len(tick.proof) != PROOF_BYTES:
+            return False
+        try:
+            self._verify(tick.proof, tick_message(self.swarm, tick.unsigned()))
+        except self._invalid:
+            return False
+        return True
 
     def valid(self, origin: int, stamp: int, p0: float, p1: float, proof: bytes) -> bool:
         if len(proof) != PROOF_BYTES or origin < 0 or stamp < 0:
@@ -190,7 +216,7 @@ class AttestedDecision:
         return self.verifier.valid(origin, stamp, p[0], p[1], proof)
 
     def decide(
-        self, decide: Callable[[CandidateRows], tuple[T, Any]], mem: Any, rows: CandidateRows, t: int,
+        self, decide: Callable[[R], tuple[T, Any]], mem: Any, rows: R, t: int,
         vouchers: Callable[[], dict[int, tuple[int, bytes]]], refuse: Callable[[str], None],
     ) -> T:  # fmt: skip
         """`decide(rows)` (the agent's step from memory `mem`: its result and
@@ -220,7 +246,7 @@ class AttestedDecision:
             for q in offering:
                 share_t[q] = NONE_STAMP
                 refuse(f"agent {rows.ids[q]} offered a sighting at tick {stamp} the world did not attest")
-            rows = type(rows)(rows.ids, rows.rows, share_t)
+            rows = rows.with_share_t(share_t)
 
 
 def _own_stamp(mem: Any, t: int, relay: bool, memory: int) -> int:
@@ -235,6 +261,13 @@ def add_world_arguments(parser: argparse.ArgumentParser | argparse._ArgumentGrou
     parser.add_argument(
         "--sign-key", metavar="FILE",
         help="attest every sighting with this Ed25519 key (world-sign.key of `zswarm up --secure`)",
+    )  # fmt: skip
+
+
+def add_monitor_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument(
+        "--world-key", metavar="FILE",
+        help="log only Ticks the world signed, checked with this public key (world-sign.pub)",
     )  # fmt: skip
 
 

@@ -2,19 +2,10 @@
 router's and every process's certificates (mutual TLS), the passwords and
 access-control rules of `zswarm acl`, and the world's attestation key.
 
-`make_secure_dir(out, swarm, n_agents)` writes, into `out` (private keys and
-files holding passwords are readable by their owner only):
-
-    ca.pem, ca.key             the certificate authority (keep ca.key off robots)
-    router.pem, router.key     the router's certificate, for 127.0.0.1, localhost and `hosts`
-    <user>.pem, <user>.key     each process's client certificate, its common name the user name
-    users.txt, router.json5, <user>.json5
-                               as `zswarm acl` writes them, with the TLS settings added
-    world-sign.key             the world's Ed25519 key that attests sightings (the world only)
-    world-sign.pub             its public key, which every agent is given
-
-Certificates use ECDSA P-256 and live for `days` (default 825, the longest
-that browsers and rustls-based tools accept without complaint).
+`make_secure_dir(out, swarm, n_agents)` writes them into `out`, private keys
+and files holding passwords readable by their owner only. The files, and
+the certificates' algorithm and lifetime, are in docs/deployment.md, "One
+flag: `zswarm up --secure`" and "Security: keys, records and costs".
 """
 
 from __future__ import annotations
@@ -32,8 +23,7 @@ from cryptography.hazmat.primitives import hashes, serialization
 from cryptography.hazmat.primitives.asymmetric import ec
 from cryptography.x509.oid import ExtendedKeyUsageOID, NameOID
 
-from zswarm.net import acl
-from zswarm.security import attest
+from zswarm.security import acl, attest
 
 DEFAULT_HOSTS = ("127.0.0.1", "localhost")
 _LABEL = r"[A-Za-z0-9]([A-Za-z0-9-]{0,61}[A-Za-z0-9])?"

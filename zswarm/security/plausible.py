@@ -1,29 +1,18 @@
 """Cheap plausibility checks on the States an agent reads, on by default.
 
 Three things no honest agent can say, checked from the sender's own recent
-States (docs/wire.md, refusal reasons `pose` and `sighting`):
-
-* `pose`: it moved farther than v_a per tick since its previous State (the
-  world clips every command to v_a and only clamps after, so an honest pose
-  never does; `slack` allows for a robot's localisation noise);
-* `sighting`: its own sighting stamped at tick s lies farther than rho from
-  its pose at tick s, when that pose is known (the agent sights only within
-  rho of itself: step 3, the same arithmetic, so no slack is needed);
-* `sighting`: the same for what it offers under share=own (its own sighting).
-
-A State refused here is dropped and counted, and its pose is not kept, so a
-forged State cannot become the reference the next honest one is judged by;
-an old tick is judged against the newest too (v_a per tick either way), so
-a forger cannot reset the record with one. The record starts afresh only
-when the receiver's own world restarts (`forget`). What these checks cannot
-see (a liar who claims a far pose from the start and never moves) the
-world's attestation refuses (`attest`).
+States: a pose farther than v_a per tick from its previous one (`pose`,
+with `slack` for a robot's localisation noise), and its own sighting, or
+under share=own its offer, farther than rho from its pose at that tick
+(`sighting`). docs/deployment.md, "Sightings an agent cannot have made" and
+"Security: keys, records and costs"; docs/wire.md, "Validation and the
+refusal counters".
 """
 
 from __future__ import annotations
 
-from zswarm.net.wire import NONE_STAMP, State, WireError
 from zswarm.params import Params
+from zswarm.wire import NONE_STAMP, State, WireError
 
 Point = tuple[float, float]
 HISTORY = 64  # poses kept per sender: sightings older than this are not checked against one

@@ -16,6 +16,12 @@ from zswarm.sim.engine import NEIGHBOUR_SEARCHES
 from zswarm.sim.runner import SimFaults, run_one
 from zswarm.sim.trace import MAX_TRACE_STEPS, write_trace
 
+# What `zswarm sim` says stepped a run (RunResult.engine).
+ENGINES = {
+    "numba": "the numba engine",
+    "reference": "the reference driver: one Python call per agent per step, slower than the engine",
+}
+
 
 class sim:
     @staticmethod
@@ -77,6 +83,7 @@ class sim:
         if args.json:
             print(json.dumps(result.to_dict(), sort_keys=True))
         else:
+            print(f"strategy                  = {params.strategy} ({ENGINES[result.engine]})")
             print(f"Xi (tracking performance) = {result.xi:.4f}")
             print(f"Theta (engagement ratio)  = {result.theta:.4f}")
             print(f"wall time                 = {result.wall_s:.2f} s")

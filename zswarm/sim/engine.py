@@ -2,51 +2,20 @@
 
 It repeats `zswarm.core` (agents, targets, step) operation for operation, in
 loops instead of array expressions, so that for the same parameters and seed
-it produces the same bits (tests/parity/test_engine.py compares positions, a_R,
-tracking state and memory at every step, for option sets that take every
-option value, and its neighbour choice against a stable argsort). What
-differs is only how the work is organised:
-
-* neighbours (step 4), by one of two searches that choose the same sets
-  (tests/parity/test_neighbours.py), "auto" taking the grid from GRID_FROM_N agents:
-  - all pairs: all N^2 squared distances; last step's set of an agent is
-    kept if all its members are still nearer than every other agent (agents
-    move little, so this mostly holds), checked in the same pass over the
-    row as its distances (one row's at a time, kept in the fastest cache);
-  - grid (cell lists): the agents sorted into cells (taller than wide)
-    each step; an agent's candidates are those in the cells under the
-    square around it that holds last step's set; memory O(N k);
-  in both, when a set changed, its k-th distance is found among the agents
-  no farther than the old set's farthest member (the k nearest are all
-  among them, since the old set is): usually the old set and a few
-  newcomers, so it is the few-th largest of them; all pairs then selects
-  among those candidates (with one newcomer, it drops the farthest; with
-  k = 1 the set is the first agent at the smallest distance), the
-  grid merges the newcomers into the old set's ascending order, with no
-  full sort; at the start of a run the set is found from scratch; with
-  k = N - 1 (all pairs) the sets never change;
-  ties at the k-th distance go to the lower ids in both, as in the
-  reference's stable sort, and the sets are listed in ascending id;
-* the repulsion terms of all neighbour slots are computed in one loop over
-  contiguous arrays that vectorises (the neighbours' coordinates gathered
-  first), and summed per agent in ascending id, the reference's order;
-  when most pairs are neighbours (k a large part of N), every pair's term
-  is computed once instead, a slot reading it or its exact negation;
-* step 5's newest stamp among an agent's neighbours is read in step 7's
-  pass over its slots, and distances are computed only for the few slots
-  holding it, of the agents it is newer for;
-* branches on unpredictable data are written as selects (a mispredicted
-  branch costs more than computing both sides);
-* nothing is allocated per step, so memory is flat in T.
-
-The state arrays are updated in place; `run` copies the caller's state first.
+it produces the same bits (tests/parity/test_engine.py at every step, over
+option sets that take every option value). Its neighbour search is all pairs
+or a grid of cells ("auto" takes the grid from GRID_FROM_N agents), which
+choose the same sets (tests/parity/test_neighbours.py). How it organises the
+work: docs/performance.md, "What the engine does to be fast, and what it may
+not do". The state arrays are updated in place; `run` copies the caller's
+state first.
 """
 
 from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import Any
+from typing import Any, NamedTuple
 
 import numba
 import numpy as np
@@ -58,7 +27,7 @@ from zswarm.core.agents import R_FLOOR
 from zswarm.core.membership import Membership
 from zswarm.core.state import NONE, World, rejoined
 from zswarm.core.targets import turn_constants
-from zswarm.params import Params
+from zswarm.params import ParamError, Params
 
 _GOLDEN = np.uint64(rng.GOLDEN)
 _MUL1 = np.uint64(rng.MUL1)
@@ -74,6 +43,7 @@ _TWO_M53 = 1.0 / 9007199254740992.0
  F_WR, F_TURN, F_COS, F_SIN) = range(15)  # fmt: skip
 (I_K, I_M, I_D, I_EVASIVE, I_COAST, I_RELAY, I_NORMALISE, I_TLIMIT, I_TEVADE,
  I_WPERIOD, I_BOUNDED) = range(11)  # fmt: skip
+# (evasive_start is in the initial state: a contact counter of -1, "not met yet")
 
 
 def pack(params: Params) -> tuple[np.ndarray, np.ndarray]:
@@ -310,7 +280,7 @@ def _move_targets(x, y, h, w, w_age, contacts, dash, cov, t, fp, ip, key_wx, key
             if dash[m] == 0:
                 contacts[m] = 0
         elif n_near > 0:
-            contacts[m] += 1
+            contacts[m] = max(contacts[m], 0) + 1  # below 0: not met yet (evasive_start)
             sx = 0.0
             sy = 0.0
             for a in range(n):
@@ -341,6 +311,8 @@ def _move_targets(x, y, h, w, w_age, contacts, dash, cov, t, fp, ip, key_wx, key
                 dash[m] = ip[I_TEVADE]
                 if ip[I_TEVADE] == 0:
                     contacts[m] = 0
+        elif contacts[m] < 0:  # not met yet: waypoints until the first contact
+            _waypoint_move(m, y, h, w, w_age, t, fp, ip, key_wx, key_wy)
         elif ip[I_COAST] == 1:
             contacts[m] = max(contacts[m] - 1, 0)
             straight = True
@@ -1026,13 +998,62 @@ def _nearest_newest(nbr, xs, ys, kk, valid_t, best_t, slot_j, best_j):  # type: 
                     best_j[i] = j
 
 
+class AgentArrays(NamedTuple):
+    """The agents' state (`Agents`' fields), updated in place by `_run`."""
+
+    ids: np.ndarray  # (N,) int64
+    x: np.ndarray  # (N, 2)
+    v: np.ndarray  # (N, 2)
+    a_r: np.ndarray  # (N,)
+    p_self: np.ndarray  # (N, 2)
+    t_self: np.ndarray  # (N,) int64
+    p_att: np.ndarray  # (N, 2)
+    t_att: np.ndarray  # (N,) int64
+    tracking: np.ndarray  # (N,) bool
+
+
+class TargetArrays(NamedTuple):
+    """The targets' state (`Targets`' fields), updated in place by `_run`."""
+
+    y: np.ndarray  # (J, 2)
+    heading: np.ndarray  # (J, 2)
+    waypoint: np.ndarray  # (J, 2)
+    waypoint_age: np.ndarray  # (J,) int64
+    contacts: np.ndarray  # (J,) int64
+    dash: np.ndarray  # (J,) int64
+
+
+class RunSpec(NamedTuple):
+    """What a call of `_run` does: its steps, the packed parameters, the
+    random streams' keys and the neighbour search."""
+
+    t0: int  # the first step's t
+    n_steps: int
+    fp: np.ndarray  # float parameters, indexed by F_*
+    ip: np.ndarray  # integer parameters, indexed by I_*
+    key_r: np.uint64  # rng.stream_key of AGENT_R, WAYPOINT_X, WAYPOINT_Y
+    key_wx: np.uint64
+    key_wy: np.uint64
+    grid: bool  # step 4 on the grid, else all pairs
+
+
+class RunOutputs(NamedTuple):
+    """What `_run` adds to (cov, engaged) or fills (the traces; length 0: none)."""
+
+    cov: np.ndarray  # (J,) int64: sum of cov(m, t)
+    engaged: np.ndarray  # (1,) int64: sum of S_i[t]
+    trace_x: np.ndarray  # (T, N, 2)
+    trace_y: np.ndarray  # (T, J, 2)
+    trace_s: np.ndarray  # (T, N) bool
+    trace_nbr: np.ndarray  # (T, N, kk) int64
+
+
 @numba.njit(cache=True)
-def _run(  # type: ignore[no-untyped-def]
-    ids, x, v, a_r, p_self, t_self, p_att, t_att, tracking,
-    y, h, w, w_age, contacts, dash,
-    t0, n_steps, fp, ip, key_r, key_wx, key_wy,
-    cov, engaged, trace_x, trace_y, trace_s, trace_nbr, grid,
-):  # fmt: skip
+def _run(agents, targets, spec, out):  # type: ignore[no-untyped-def]
+    ids, x, v, a_r, p_self, t_self, p_att, t_att, tracking = agents
+    y, h, w, w_age, contacts, dash = targets
+    t0, n_steps, fp, ip, key_r, key_wx, key_wy, grid = spec
+    cov, engaged, trace_x, trace_y, trace_s, trace_nbr = out
     n = x.shape[0]
     k = ip[I_K]
     memory = ip[I_M]
@@ -1247,6 +1268,21 @@ def uses_grid(n_agents: int, neighbour_search: str = "auto") -> bool:
     return neighbour_search == "grid"
 
 
+# The kernels of the other Params.update modes, same arguments as `_run`:
+# zswarm.sim.in_turn adds "sequential" (zswarm/sim/__init__.py imports it,
+# so it is here whenever this module is).
+KERNELS: dict[str, Any] = {}
+
+
+def paper_only(params: Params) -> None:
+    """The engine compiles the paper's strategy: any other is refused, never run as the paper's."""
+    if params.strategy != "paper":
+        raise ParamError(
+            f"strategy={params.strategy!r}: the numba engine runs the paper's strategy only;"
+            " zswarm.sim.runner.run_one runs any other in the reference driver"
+        )
+
+
 def run(
     world: World,
     params: Params,
@@ -1258,10 +1294,12 @@ def run(
     """Advance `world` by `steps` steps; the caller's arrays are not touched.
 
     record: keep a Trace; neighbours (with record): also each step's
-    neighbour lists, to check step 4 against the reference.
+    neighbour lists, to check step 4 against the reference (not with
+    update = sequential, where each agent chooses at its own turn: -1).
     neighbour_search: "grid" (cell lists), "all_pairs" (all N^2 distances)
     or "auto" (by N); the results are the same bits, only the speed differs.
     """
+    paper_only(params)
     grid = uses_grid(world.agents.x.shape[0], neighbour_search)
     a = world.agents.copy()
     tg = world.targets.copy()
@@ -1274,14 +1312,18 @@ def run(
     trace_nbr = np.full((rec if neighbours else 0, n, min(params.k, n - 1)), -1, dtype=np.int64)
     cov = np.zeros(J, dtype=np.int64)
     engaged = np.zeros(1, dtype=np.int64)
-    _run(
-        a.ids, a.x, a.v, a.a_r, a.p_self, a.t_self, a.p_att, a.t_att, a.tracking,
-        tg.y, tg.heading, tg.waypoint, tg.waypoint_age, tg.contacts, tg.dash,
-        world.t, steps, fp, ip,
-        np.uint64(rng.stream_key(params.seed, rng.AGENT_R)),
-        np.uint64(rng.stream_key(params.seed, rng.WAYPOINT_X)),
-        np.uint64(rng.stream_key(params.seed, rng.WAYPOINT_Y)),
-        cov, engaged, trace_x, trace_y, trace_s, trace_nbr, grid,
+    kernel = _run if params.update == "sync" else KERNELS[params.update]
+    kernel(
+        AgentArrays(a.ids, a.x, a.v, a.a_r, a.p_self, a.t_self, a.p_att, a.t_att, a.tracking),
+        TargetArrays(tg.y, tg.heading, tg.waypoint, tg.waypoint_age, tg.contacts, tg.dash),
+        RunSpec(
+            world.t, steps, fp, ip,
+            np.uint64(rng.stream_key(params.seed, rng.AGENT_R)),
+            np.uint64(rng.stream_key(params.seed, rng.WAYPOINT_X)),
+            np.uint64(rng.stream_key(params.seed, rng.WAYPOINT_Y)),
+            grid,
+        ),
+        RunOutputs(cov, engaged, trace_x, trace_y, trace_s, trace_nbr),
     )  # fmt: skip
     nbr = trace_nbr if neighbours else None
     trace = Trace(x=trace_x, tracking=trace_s, y=trace_y, neighbours=nbr) if record else None
@@ -1310,6 +1352,7 @@ def run_members(
     tie-breaks), and the absent rows wait unchanged. A trace holds every
     row, absent ones where they wait.
     """
+    paper_only(params)
     n = world.agents.x.shape[0]
     a, tg = world.agents.copy(), world.targets.copy()
     t, end = world.t, world.t + steps

@@ -1,16 +1,12 @@
 """Where a sweep's runs execute: a local process pool, or a Dask cluster.
 
 Both give the sweep one thing, `imap_unordered(fn, items)`: each item's
-result as soon as it is ready, in the order they finish. Everything else
-(the results file, resuming, seeds, progress) is the sweep's own code, the
-same for both; results come back to the submitting process, which alone
-writes the file.
-
-The Dask executor needs the optional extra `cluster` (`dask[distributed]`),
-imported only when `--dask` is given, so local runs need no Dask. It
-connects, and checks that every worker runs the same zswarm (version,
-numerics and source) as this process, before anything runs; each task checks again on the worker
-that runs it, so a worker that joins later with other code is refused too.
+result as soon as it is ready. Everything else (the results file, resuming,
+seeds, progress) is the sweep's own code, the same for both. The Dask
+executor needs the optional extra `cluster`, imported only with `--dask`; it
+checks that every worker runs the same zswarm (version, numerics and source)
+before anything runs, and each task checks again on its worker.
+docs/cluster.md, "What is sent where".
 """
 
 from __future__ import annotations
@@ -84,18 +80,16 @@ def identity() -> dict[str, Any]:
     """What must match between the submitting process and every worker: the
     version, the numerics, and a hash of the source (which tells apart two
     commits, or local edits, under one version number)."""
-    import zswarm
+    from zswarm import version
     from zswarm.core import NUMERICS_VERSION
 
-    return {"zswarm": zswarm.__version__, "numerics": NUMERICS_VERSION, "source": source_digest()}
+    return {"zswarm": version.__version__, "numerics": NUMERICS_VERSION, "source": source_digest()}
 
 
 @functools.cache
 def source_digest() -> str:
     """A short hash of every .py file of the installed zswarm package, by relative path."""
-    import zswarm
-
-    root = Path(zswarm.__file__).resolve().parent
+    root = Path(__file__).resolve().parent.parent  # the zswarm package
     h = hashlib.sha256()
     for path in sorted(root.rglob("*.py")):
         h.update(path.relative_to(root).as_posix().encode() + b"\0" + path.read_bytes() + b"\0")

@@ -1,9 +1,14 @@
-"""One simulator run: parameters in, Xi and Theta out, with the facts to repeat it."""
+"""One simulator run: parameters in, Xi and Theta out, with the facts to repeat it.
+
+The paper's strategy runs in the numba engine; every other strategy
+(`Params.strategy`) in the reference driver (`zswarm.sim.reference`),
+docs/strategy.md, "Your own strategy".
+"""
 
 from __future__ import annotations
 
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from typing import Any
 
@@ -12,7 +17,7 @@ from zswarm.core.membership import Membership
 from zswarm.core.state import initial_world
 from zswarm.faults.plan import FaultPlan, agent_outages, seconds_field
 from zswarm.params import ParamError, Params
-from zswarm.sim import engine
+from zswarm.sim import engine, lanes, reference
 
 # Steps per engine call: small enough for a lively progress line, large
 # enough that the call overhead (microseconds) does not show.
@@ -28,6 +33,7 @@ class RunResult:
     engaged: int  # sum over t, i of S_i[t]
     wall_s: float  # wall time of the stepping (excludes compilation)
     faults: dict[str, Any] | None = None  # what the run modelled of a fault plan (`SimFaults.record`)
+    engine: str = "numba"  # what stepped it: "numba" (the paper's strategy) or "reference" (any other)
 
     @property
     def agent_steps_per_s(self) -> float:
@@ -44,6 +50,7 @@ class RunResult:
             "engaged": self.engaged,
             "wall_s": self.wall_s,
             "agent_steps_per_s": self.agent_steps_per_s,
+            "engine": self.engine,
             **({"faults": self.faults} if self.faults is not None else {}),
         }
 
@@ -94,6 +101,12 @@ def warm_up() -> None:
     engine.run(initial_world(p), p, 2)
 
 
+def warm_up_lanes() -> None:
+    """Compile (or load) the multi-run engine before timing anything."""
+    p = Params(n_agents=3, k=2, steps=2)
+    lanes.run([initial_world(p)], [p], 2)
+
+
 def run_one(
     params: Params,
     progress: Callable[[int, int], None] | None = None,
@@ -106,11 +119,20 @@ def run_one(
     the result, so it is not part of the run's recorded parameters.
     faults: agents absent over ticks (engine.run_members); without them
     the engine's fault-free path runs.
+    A strategy other than the paper's runs in the reference driver
+    (`reference.run`), one Python call per agent per step.
     """
     if faults is not None and faults.members.n_agents != params.n_agents:
         raise ParamError(
             f"the fault plan is for {faults.members.n_agents} agents, the run has {params.n_agents}"
         )
+    if params.strategy != "paper":
+        ref = reference.run(params, progress, None if faults is None else faults.members)
+        return RunResult(
+            params=params, xi=ref.covered / (params.steps * params.n_targets),
+            theta=ref.engaged / (params.steps * params.n_agents), covered=ref.covered, engaged=ref.engaged,
+            wall_s=ref.wall_s, faults=None if faults is None else faults.record(), engine="reference",
+        )  # fmt: skip
     engine.uses_grid(params.n_agents, neighbour_search)  # a bad name fails before the run
     warm_up()
     world = initial_world(params)
@@ -138,3 +160,56 @@ def run_one(
         wall_s=wall,
         faults=None if faults is None else faults.record(),
     )
+
+
+def run_many(params: Sequence[Params]) -> list[RunResult]:
+    """Runs of one N and T, run `lanes.LANES` at a time in one engine call
+    (`zswarm.sim.lanes`, which lets every other parameter differ); each
+    result equals `run_one`'s but for its timing: a block's wall time is
+    shared evenly among its runs, so that the runs' wall times add up to the
+    time spent."""
+    params = list(params)
+    if not params:
+        return []
+    for p in params:
+        if p.strategy != "paper":
+            raise ParamError(f"strategy={p.strategy!r} runs in the reference driver, not in blocks")
+        why = lanes.refusal(p)
+        if why is not None:
+            raise ParamError(f"{why} (the multi-run engine); run_one runs it alone")
+        if (p.n_agents, p.steps) != (params[0].n_agents, params[0].steps):
+            raise ParamError(
+                f"runs stepped together share n_agents and steps: {p.n_agents} agents for {p.steps} steps "
+                f"and {params[0].n_agents} for {params[0].steps}"
+            )
+    warm_up_lanes()
+    out: list[RunResult] = []
+    for first in range(0, len(params), lanes.LANES):
+        block = params[first : first + lanes.LANES]
+        worlds = [initial_world(p) for p in block]
+        covered = [0] * len(block)
+        engaged = [0] * len(block)
+        steps = block[0].steps
+        start = time.perf_counter()
+        done = 0
+        while done < steps:
+            n = min(CHUNK, steps - done)
+            results = lanes.run(worlds, block, n)
+            worlds = [r.world for r in results]
+            for b, r in enumerate(results):
+                covered[b] += r.covered
+                engaged[b] += r.engaged
+            done += n
+        share = (time.perf_counter() - start) / len(block)
+        for b, p in enumerate(block):
+            out.append(
+                RunResult(
+                    params=p,
+                    xi=covered[b] / (p.steps * p.n_targets),
+                    theta=engaged[b] / (p.steps * p.n_agents),
+                    covered=covered[b],
+                    engaged=engaged[b],
+                    wall_s=share,
+                )
+            )
+    return out

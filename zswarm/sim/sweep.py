@@ -1,18 +1,13 @@
 """Parameter sweeps: a grid of runs on every core or a cluster, each result saved as it ends.
 
 The results file is JSON Lines, one finished run per line, appended and
-flushed at once. A run is identified by its full parameter set (seed
-included), so an interrupted sweep started again with the same grid skips
-what is already in the file and runs only the rest; a line cut short by the
-interruption is removed before appending.
-
-Seeds: every run gets its own seed, derived from the base seed, the grid
-point and the replicate number (`zswarm.core.seeds.derive_seed`: never one
-seed for every replication), and recorded with the result.
-
-Where the runs execute is an `Executor` (`zswarm.sim.executors`): local
-processes, or a Dask cluster. Either way the results come back here and
-only this process writes the file.
+flushed at once; a run is identified by its full parameter set (seed
+included), so a sweep started again skips what is done (a line cut short by
+the interruption is removed first). Every run gets its own derived, recorded
+seed (`zswarm.core.seeds.derive_seed`). Runs that share N and T go to the
+executor (`zswarm.sim.executors`) a block at a time, for the multi-run
+engine (`zswarm.sim.lanes`) where that pays; only this process writes the
+file. docs/cluster.md, "Resuming"; docs/performance.md, "The multi-run engine".
 """
 
 from __future__ import annotations
@@ -54,6 +49,8 @@ def parse_axis(spec: str) -> tuple[str, list[Any]]:
         raise ParamError(
             f"grid axis {name!r} is not a parameter; allowed: {', '.join(sorted(known - {'seed'}))}"
         )
+    if name == "strategy":  # names, a plug-in's with a colon (module:attr): never a range
+        return name, [v.strip() for v in values.split(",")]
     if ":" in values:
         parts = values.split(":")
         try:
@@ -134,13 +131,45 @@ def load_done(path: Path) -> dict[str, dict[str, Any]]:
     return done
 
 
-def _execute(run: Run) -> dict[str, Any]:
-    from zswarm.sim.runner import run_one
+def batches(runs: Sequence[Run]) -> list[list[Run]]:
+    """The runs as the executor gets them: runs of one N and T (`lanes.group`),
+    `lanes.LANES` at a time, where the multi-run engine pays (`lanes.pays`);
+    a group's last few (fewer than `lanes.fewest(N)`) and the rest one by one.
+    Each run is in exactly one batch; a full batch goes as soon as its group
+    fills one, the rest follow in the runs' order."""
+    from zswarm.sim import lanes  # numba: loaded where runs are, not where results are read
 
-    rec = run_one(run.params).to_dict()
-    rec["point"] = run.point
-    rec["replicate"] = run.replicate
-    return rec
+    out: list[list[Run]] = []
+    open_: dict[tuple[Any, ...], list[Run]] = {}
+    for run in runs:
+        p = run.params
+        if not lanes.pays(p):
+            out.append([run])
+            continue
+        batch = open_.setdefault((lanes.group(p), p.steps), [])
+        batch.append(run)
+        if len(batch) == lanes.LANES:
+            out.append(batch)
+            open_[(lanes.group(p), p.steps)] = []
+    for batch in open_.values():
+        if batch and len(batch) >= lanes.fewest(batch[0].params.n_agents):
+            out.append(batch)
+        else:
+            out.extend([run] for run in batch)
+    return out
+
+
+def _execute(batch: list[Run]) -> list[dict[str, Any]]:
+    from zswarm.sim.runner import run_many, run_one
+
+    results = run_many([r.params for r in batch]) if len(batch) > 1 else [run_one(batch[0].params)]
+    recs = []
+    for run, res in zip(batch, results, strict=True):
+        rec = res.to_dict()
+        rec["point"] = run.point
+        rec["replicate"] = run.replicate
+        recs.append(rec)
+    return recs
 
 
 class Progress:
@@ -194,10 +223,11 @@ def run_sweep(
     """Run what is not yet in `out`; return every result of these runs, in
     the order of `runs`.
 
-    The runs execute on `executor` (default: `workers` local processes).
-    Results are appended to `out` in the order they finish, one whole line
-    each, written and flushed by this process alone. The returned order is
-    the runs' whatever finished when, so that a report made from a resumed
+    The runs execute on `executor` (default: `workers` local processes), in
+    `batches`. Results are appended to `out` as their batch finishes, one
+    whole line each, written and flushed by this process alone (an
+    interrupted batch is run again on resuming). The returned order is the
+    runs' whatever finished when, so that a report made from a resumed
     sweep equals one made from a sweep run at once.
     """
     runs = list(runs)
@@ -210,12 +240,13 @@ def run_sweep(
     bar = Progress(len(todo)) if progress and todo else None
     executor = executor if executor is not None else LocalPool(workers)
     with out.open("a") as fh:
-        for rec in executor.imap_unordered(_execute, todo):
-            fh.write(json.dumps(rec, sort_keys=True) + "\n")
-            fh.flush()
-            done[result_key(rec)] = rec
-            if on_result is not None:
-                on_result(rec)
-            if bar is not None:
-                bar.advance()
+        for recs in executor.imap_unordered(_execute, batches(todo)):
+            for rec in recs:
+                fh.write(json.dumps(rec, sort_keys=True) + "\n")
+                fh.flush()
+                done[result_key(rec)] = rec
+                if on_result is not None:
+                    on_result(rec)
+                if bar is not None:
+                    bar.advance()
     return [done[key] for key in keys]

@@ -3,7 +3,7 @@
 Two formats, chosen by the file name: `.npz` (arrays x (T, N, 2), tracking
 (T, N), y (T, J, 2), plus the parameters as JSON) for analysis, and JSON
 Lines (one object per step) for reading by eye or by other tools. Each
-record is the state after step t.
+record is the state after step t. docs/monitoring.md, "Video" draws them.
 """
 
 from __future__ import annotations
@@ -15,7 +15,7 @@ import numpy as np
 
 from zswarm.core.state import initial_world
 from zswarm.params import ParamError, Params
-from zswarm.sim import engine
+from zswarm.sim import engine, reference
 
 MAX_TRACE_STEPS = 20_000
 
@@ -25,9 +25,11 @@ def write_trace(path: Path, params: Params) -> engine.Trace:
         raise ParamError(
             f"steps={params.steps} is too long for --trace: at most {MAX_TRACE_STEPS} (pass --steps)"
         )
-    res = engine.run(initial_world(params), params, params.steps, record=True)
-    assert res.trace is not None
-    tr = res.trace
+    if params.strategy == "paper":
+        tr = engine.run(initial_world(params), params, params.steps, record=True).trace
+    else:  # any other strategy: the reference driver
+        tr = reference.run(params, record=True).trace
+    assert tr is not None
     path.parent.mkdir(parents=True, exist_ok=True)
     if path.suffix == ".npz":
         np.savez_compressed(

@@ -1,5 +1,7 @@
 // The zswarm dashboard page: draws the frames the server sends on /ws
-// (zswarm/dash/server.py says what travels). No build step, no library.
+// (zswarm/dash/server.py says what travels). No build step; the charts
+// (plots.js) use uPlot, served from static/vendor/, and find.js names the
+// agent under the pointer and finds one by id.
 "use strict";
 
 const COLOURS = {
@@ -16,7 +18,7 @@ let plottedAt = -Infinity;
 // Everything the page knows; tests read it (window.dash).
 const dash = {
   connected: false, framesReceived: 0, frame: null, k: null, controls: false, replay: null,
-  history: [], events: [], selected: null, neighbours: [], agentsDrawn: 0, targetsDrawn: 0,
+  history: [], events: [], selected: null, neighbours: [], agentsDrawn: 0, targetsDrawn: 0, hovered: null,
 };
 window.dash = dash;
 
@@ -67,7 +69,12 @@ function onMessage(msg) {
     renderEvents();
     if (dash.selected !== null) send({ type: "select", ids: [dash.selected] });
   } else if (msg.type === "frame") {
-    onFrame(msg.frame);
+    onFrame(msg.frame, msg.neighbours);
+  } else if (msg.type === "neighbours") {  // the answer to a selection, for the newest frame read
+    if (dash.frame && msg.t === dash.frame.t && msg.wall === dash.frame.wall) {
+      dash.neighbours = sentNeighbours(msg.neighbours);
+      render();
+    }
   } else if (msg.type === "history") {  // a replay's seek: the recording up to where it landed
     dash.history = msg.history.slice(-HISTORY_MAX);
     if (dash.frame !== null) render();
@@ -76,7 +83,7 @@ function onMessage(msg) {
   }
 }
 
-function onFrame(f) {
+function onFrame(f, neighbours) {
   dash.frame = f;
   dash.framesReceived += 1;
   const last = dash.history[dash.history.length - 1];
@@ -96,27 +103,16 @@ function onFrame(f) {
     $("replay-seek").value = f.t;
     if (document.activeElement !== $("replay-tick")) $("replay-tick").value = f.t;
   }
-  if (dash.selected !== null && !f.ids.includes(dash.selected)) dash.neighbours = [];
-  else if (dash.selected !== null) dash.neighbours = neighbours(f, dash.selected, dash.k);
+  dash.neighbours = sentNeighbours(neighbours);
   render();
 }
 
-// ---------------------------------------------------------------- the strategy's rule
+// ---------------------------------------------------------------- the neighbours
 
-// Step 4 of docs/strategy.md: the k nearest other agents by distance,
-// ties to the lower id (zswarm.dash.frames.nearest is the same rule).
-function neighbours(f, agent, k) {
-  const q = f.ids.indexOf(agent);
-  if (q < 0 || !k) return [];
-  const [x0, x1] = f.x[q];
-  const others = [];
-  f.ids.forEach((id, j) => {
-    if (id === agent) return;
-    const dx = f.x[j][0] - x0, dy = f.x[j][1] - x1;
-    others.push([dx * dx + dy * dy, id]);
-  });
-  others.sort((a, b) => a[0] - b[0] || a[1] - b[1]);
-  return others.slice(0, k).map((o) => o[1]);
+// The server sends the selected agent's k neighbours (docs/strategy.md,
+// Step 4, by zswarm.dash.frames.neighbours) by id; the page draws them.
+function sentNeighbours(sent) {
+  return dash.selected === null ? [] : ((sent || {})[String(dash.selected)] || []);
 }
 
 // Xi and Theta over the last `w` ticks, from the running values at both
@@ -221,82 +217,6 @@ function mark(g, p, colour, shape) {
   g.restore();
 }
 
-function drawPlots(w) {
-  const h = dash.history;
-  if (h.length < 2) return;
-  const t0 = h[0].t, t1 = h[h.length - 1].t;
-  const step = Math.max(1, Math.floor(h.length / 520));
-  const xiW = [], thW = [];  // windowed series, thinned to the plot's width
-  for (let i = 0; i < h.length; i += step) {
-    const j = lowerIndex(h, h[i].t - w);
-    const a = h[j], b = h[i];
-    xiW.push(b.t === a.t ? null : (b.xi * (b.t + 1) - a.xi * (a.t + 1)) / (b.t - a.t));
-    thW.push(b.t === a.t ? null : (b.theta * (b.t + 1) - a.theta * (a.t + 1)) / (b.t - a.t));
-  }
-  const ts = [];
-  for (let i = 0; i < h.length; i += step) ts.push(h[i].t);
-  const pick = (name) => {
-    const out = [];
-    for (let i = 0; i < h.length; i += step) out.push(h[i][name]);
-    return out;
-  };
-  plot($("plot-metrics"), t0, t1, ts, [
-    { ys: pick("xi"), colour: COLOURS.xi, width: 2, max: 1, label: "top: 1" },
-    { ys: pick("theta"), colour: COLOURS.theta, width: 2, max: 1 },
-    { ys: xiW, colour: COLOURS.xi, width: 1, max: 1 },
-    { ys: thW, colour: COLOURS.theta, width: 1, max: 1 },
-  ]);
-  const alive = pick("alive"), dur = pick("duration_ms");
-  plot($("plot-load"), t0, t1, ts, [
-    { ys: alive, colour: COLOURS.alive, width: 2, max: Math.max(...alive, 1) * 1.1,
-      label: `max ${Math.max(...alive)} alive` },
-    { ys: dur, colour: COLOURS.duration, width: 1, max: Math.max(...dur, 1) * 1.1,
-      label: `max ${Math.max(...dur).toFixed(1)} ms` },
-  ]);
-}
-
-function lowerIndex(h, t) {  // the last row at or before tick t (or the first)
-  let lo = 0, hi = h.length - 1;
-  while (lo < hi) {
-    const mid = (lo + hi + 1) >> 1;
-    if (h[mid].t <= t) lo = mid; else hi = mid - 1;
-  }
-  return lo;
-}
-
-function plot(c, t0, t1, ts, series) {
-  const g = c.getContext("2d");
-  g.clearRect(0, 0, c.width, c.height);
-  const span = Math.max(t1 - t0, 1);
-  const X = (t) => ((t - t0) / span) * (c.width - 2) + 1;
-  g.strokeStyle = COLOURS.event;
-  g.setLineDash([2, 3]);
-  for (const e of dash.events) {
-    if (e.t === null || e.t < t0 || e.t > t1) continue;
-    g.beginPath(); g.moveTo(X(e.t), 0); g.lineTo(X(e.t), c.height); g.stroke();
-  }
-  g.setLineDash([]);
-  for (const s of series) {
-    g.strokeStyle = s.colour; g.lineWidth = s.width;
-    g.beginPath();
-    let pen = false;
-    s.ys.forEach((y, i) => {
-      if (y === null) { pen = false; return; }
-      const py = c.height - 2 - (y / s.max) * (c.height - 4);
-      if (pen) g.lineTo(X(ts[i]), py); else g.moveTo(X(ts[i]), py);
-      pen = true;
-    });
-    g.stroke();
-  }
-  g.font = "11px sans-serif";
-  const labels = series.filter((s) => s.label);  // each series' top, at the top left
-  labels.forEach((s, i) => { g.fillStyle = s.colour; g.fillText(s.label, 4 + 110 * i, 12); });
-  g.fillStyle = "#555";
-  const left = `t = ${t0}`, right = `t = ${t1}`;
-  g.fillText(left, 4, 26);
-  g.fillText(right, c.width - g.measureText(right).width - 4, 26);
-}
-
 let droppedShown = null;
 
 function renderDropped(dropped) {
@@ -351,7 +271,7 @@ function esc(s) {
 
 function select(id) {
   dash.selected = id;
-  dash.neighbours = id === null || !dash.frame ? [] : neighbours(dash.frame, id, dash.k);
+  dash.neighbours = [];  // until the server answers the selection with them
   send({ type: "select", ids: id === null ? [] : [id] });
   if (id !== null) $("fault-agent").value = id;
   else $("selection").textContent = "Click an agent to see its k neighbours and its memory.";
