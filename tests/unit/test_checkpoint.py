@@ -155,7 +155,8 @@ def test_a_finished_runs_checkpoint_is_ignored(tmp_path: Path) -> None:
 
 @pytest.mark.parametrize(
     ("deadline", "down", "exact"),
-    [(1.0, 0.0, True), (1.0, 0.39, False), (1.0, 2.0, False), (10.0, 30.0, True)],
+    # 1.13498 s: the detail rounds it to 1.135, which the sentence must say as 1.14, not 1.13
+    [(1.0, 0.0, True), (1.0, 0.39, False), (1.0, 2.0, False), (1.0, 1.13498, False), (10.0, 30.0, True)],
 )
 def test_a_resumed_world_says_whether_its_run_is_still_the_simulators(
     deadline: float, down: float, exact: bool
@@ -178,7 +179,7 @@ def test_a_resumed_world_says_whether_its_run_is_still_the_simulators(
     (resume,) = [r for r in sw.records.records if r.get("event") == "world_resume"]
     detail = resume["detail"]
     wait = 0.4 * deadline
-    assert detail["from_tick"] == 20 and detail["down_s"] == pytest.approx(down) and detail["wait_s"] == wait
+    assert detail["from_tick"] == 20 and detail["down_s"] == pytest.approx(down, abs=5e-4) and detail["wait_s"] == wait
     log = sw.processes["world"].log.lines[0]
     if exact:
         assert detail["exact"] is True and "may_differ_from" not in detail and "why" not in detail
@@ -186,7 +187,7 @@ def test_a_resumed_world_says_whether_its_run_is_still_the_simulators(
     else:
         assert detail["exact"] is False and detail["may_differ_from"] == 20
         assert detail["why"].startswith(
-            f"down {down:.2f} s, its token may outlive it by a lease (1 s), more than the {wait:g} s"
+            f"down {detail['down_s']:.2f} s, its token may outlive it by a lease (1 s), more than the {wait:g} s"
         )
         assert detail["why"] in log
     sw.run()

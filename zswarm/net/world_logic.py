@@ -564,7 +564,9 @@ class WorldLogic:
         else it may differ from the checkpoint's tick on. Down is counted
         from that tick's close, which is before its Obs went out."""
         down = now + self.wall_offset - cp.wall  # NaN when the checkpoint does not say
-        out: dict[str, int | float | str | bool] = {"down_s": round(down, 3) if down == down else -1.0}
+        if down == down:
+            down = round(down, 3)  # the detail and the sentence say the same number
+        out: dict[str, int | float | str | bool] = {"down_s": down if down == down else -1.0}
         if not self.lockstep:
             return out
         wait = STATES_WAIT_LOCKSTEP * self.deadline
