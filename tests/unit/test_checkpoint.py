@@ -179,15 +179,17 @@ def test_a_resumed_world_says_whether_its_run_is_still_the_simulators(
     (resume,) = [r for r in sw.records.records if r.get("event") == "world_resume"]
     detail = resume["detail"]
     wait = 0.4 * deadline
-    assert detail["from_tick"] == 20 and detail["down_s"] == pytest.approx(down, abs=5e-4) and detail["wait_s"] == wait
+    assert detail["from_tick"] == 20 and detail["wait_s"] == wait
+    assert detail["down_s"] == pytest.approx(down, abs=5e-4)
     log = sw.processes["world"].log.lines[0]
     if exact:
         assert detail["exact"] is True and "may_differ_from" not in detail and "why" not in detail
         assert log.endswith("agent(s) alive"), log
     else:
         assert detail["exact"] is False and detail["may_differ_from"] == 20
+        down_s = detail["down_s"]
         assert detail["why"].startswith(
-            f"down {detail['down_s']:.2f} s, its token may outlive it by a lease (1 s), more than the {wait:g} s"
+            f"down {down_s:.2f} s, its token may outlive it by a lease (1 s), more than the {wait:g} s"
         )
         assert detail["why"] in log
     sw.run()

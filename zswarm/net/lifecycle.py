@@ -306,6 +306,7 @@ def open_session(
     os.environ["ZENOH_RUNTIME"] = zconfig.user_runtime(os.environ) or own
     if kind == "router":
         zconfig.limit_arenas(zconfig.ROUTER_ARENAS, os.environ)
+        zconfig.fix_mmap_threshold(zconfig.ROUTER_MMAP_THRESHOLD, os.environ)
     apply_sched(args)
     endpoints = zconfig.dialled(args, mode) if kind != "router" else []
     if announce and kind != "router":

@@ -46,27 +46,49 @@ ROUTER_RUNTIME = (
     " app: (worker_threads: 1))"
 )
 
-# The router's heaps: glibc gives each thread that allocates an arena of its
-# own, and a router's threads, freeing on one what another allocated as
-# sessions come and go, keep growing them (a router with SIGKILLed clients:
-# +1.6 MiB over 1750 sessions after its warm-up and still rising with the default,
-# flat with one arena; docs/runtime.md, "The router's memory").
+# The router's heap (docs/runtime.md, "The router's memory"), which its
+# sessions coming and going kept growing: one malloc arena, as its threads
+# free what others allocated; and a fixed mapping threshold, as glibc's own
+# starts at 128 KiB and rises: blocks from 32 KiB on (a link's batches are
+# up to 64 KiB) that the heap cannot hold without growing are mapped apart
+# and given back whole, instead of raising its top among blocks that stay.
 ROUTER_ARENAS = 1
-_M_ARENA_MAX = -8  # mallopt's parameter number in glibc's malloc.h
+ROUTER_MMAP_THRESHOLD = 32 * 1024
+_M_ARENA_MAX = -8  # mallopt's parameter numbers in glibc's malloc.h
+_M_MMAP_THRESHOLD = -3
+
+
+def _mallopt(param: int, value: int) -> bool:
+    try:
+        mallopt = ctypes.CDLL(None).mallopt
+    except (OSError, AttributeError):
+        return False  # not glibc (musl, macOS): their allocators are their own
+    return bool(mallopt(param, value))
+
+
+def _user_tuned(env: Mapping[str, str], variable: str, tunable: str) -> bool:
+    """The user set this allocator setting (glibc read it at start: it wins)."""
+    return variable in env or tunable in env.get("GLIBC_TUNABLES", "")
 
 
 def limit_arenas(n: int, env: Mapping[str, str]) -> bool:
     """Cap glibc's malloc arenas of this process at `n` before Zenoh starts
     its threads; True if done. Nothing where the C library is not glibc, or
-    where the user chose MALLOC_ARENA_MAX (which glibc read at start)."""
-    if "MALLOC_ARENA_MAX" in env:
+    where the user chose MALLOC_ARENA_MAX (or its tunable)."""
+    if _user_tuned(env, "MALLOC_ARENA_MAX", "glibc.malloc.arena_max"):
         return False
-    try:
-        libc = ctypes.CDLL(None)
-        mallopt = libc.mallopt
-    except (OSError, AttributeError):
-        return False  # not glibc (musl, macOS): their allocators are their own
-    return bool(mallopt(_M_ARENA_MAX, n))
+    return _mallopt(_M_ARENA_MAX, n)
+
+
+def fix_mmap_threshold(nbytes: int, env: Mapping[str, str]) -> bool:
+    """Map a block of `nbytes` or more apart where the heap would grow for
+    it, at a fixed threshold (glibc's own rises as mapped blocks are freed,
+    and its trimming threshold with it); True if done.
+    Nothing where the C library is not glibc, or where the user chose
+    MALLOC_MMAP_THRESHOLD_ (or its tunable)."""
+    if _user_tuned(env, "MALLOC_MMAP_THRESHOLD_", "glibc.malloc.mmap_threshold"):
+        return False
+    return _mallopt(_M_MMAP_THRESHOLD, nbytes)
 
 
 def user_runtime(env: Mapping[str, str]) -> str | None:
