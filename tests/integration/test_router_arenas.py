@@ -6,8 +6,9 @@ own; a router's threads then grow several heaps as sessions come and go, and
 blocks under glibc's rising mapping threshold raise the heap's top among the
 blocks that stay (docs/runtime.md, "The router's memory").
 `zconfig.limit_arenas` caps the arenas, `zconfig.fix_mmap_threshold` maps
-blocks from 32 KiB on apart where the heap would grow for them; glibc's own `malloc_info` and `mallinfo2`
-count them, in a child process so that this one's allocator is left as it is.
+blocks from 32 KiB on apart where the heap would grow for them; glibc's own
+`malloc_info` and `mallinfo2` count them, in a child process so that this
+one's allocator is left as it is.
 """
 
 from __future__ import annotations
