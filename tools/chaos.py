@@ -466,6 +466,7 @@ def main() -> int:
             text = benchlog.markdown_table(rows)
             print(text)
             if not args.no_save:
+                data = without_dir(data, work)
                 notes = (
                     "`zswarm up --agents 16 --k 5 --ticks 1500 --pace 60` (seed 0, default flags); at tick"
                     " 750 one process SIGKILLed, SIGSTOPped for 3 s, or restarted with `zswarm fault RUN"
@@ -476,6 +477,7 @@ def main() -> int:
                     "chaos-table",
                     text,
                     {"rows": data},
+                    argv=without_dir(sys.argv, work),
                     title="Faults of each service mid-run against the simulator",
                     notes=notes,
                 )
@@ -509,10 +511,27 @@ def main() -> int:
         )
         record = {"outcomes": [asdict(o) for o in outcomes], "seed": args.seed, "network": network}
         md, _ = benchlog.write_results(
-            "chaos", text, record, title="Chaos parity: random fault plans against the simulator", notes=notes
+            "chaos",
+            without_dir(text, work),
+            without_dir(record, work),
+            argv=without_dir(sys.argv, work),
+            title="Chaos parity: random fault plans against the simulator",
+            notes=notes,
         )
         print(f"written: {md}")
     return 0 if all(o.ok for o in outcomes) else 1
+
+
+def without_dir(value: Any, work: Path) -> Any:
+    """`value` with the runs' directory written DIR (its strings, in lists
+    and dicts): no paths of this machine in the committed results."""
+    if isinstance(value, str):
+        return value.replace(str(work), "DIR")
+    if isinstance(value, list):
+        return [without_dir(v, work) for v in value]
+    if isinstance(value, dict):
+        return {k: without_dir(v, work) for k, v in value.items()}
+    return value
 
 
 def report(outcomes: list[Outcome]) -> tuple[list[list[object]], str]:

@@ -60,3 +60,14 @@ def test_a_silent_divergence_is_caught(tmp_path: Path) -> None:
         compare_to='[[fault]]\nat_tick = 50\naction = "kill"\ntarget = "agents:2"\n',
     )
     assert o.verdict == "silent" and o.first_diff == 40 and o.lost == 0 and not o.leftovers, o
+
+
+def test_the_results_hold_no_path_of_this_machine(tmp_path: Path) -> None:
+    work = tmp_path / "runs"
+    out = f"run directory {work}/hub-kill\nlog: {work}/hub-kill/monitor.jsonl"
+    record = {"rows": [{"out": out, "rc": 0}]}
+    argv = ["tools/chaos.py", "--table", "--keep", str(work)]
+    assert chaos.without_dir(record, work) == {
+        "rows": [{"out": "run directory DIR/hub-kill\nlog: DIR/hub-kill/monitor.jsonl", "rc": 0}]
+    }
+    assert chaos.without_dir(argv, work) == ["tools/chaos.py", "--table", "--keep", "DIR"]
