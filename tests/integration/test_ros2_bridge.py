@@ -42,6 +42,11 @@ def bridge_cmd(*args: str) -> list[str]:
     return [sys.executable, "-c", glue, "ros2-bridge", *args]
 
 
+def pose_key(i: int) -> str:
+    """Agent `i`'s pose topic in domain 3 under the namespace /zswarm."""
+    return f"3/zswarm/agent{i}/pose/geometry_msgs::msg::dds_::PoseStamped_/{POSE_STAMPED.type_hash}"
+
+
 def start_bridge(procs: Procs, sw: Swarm | None, *flags: str) -> str:
     proc = procs.start("bridge", bridge_cmd(*(sw.common() if sw is not None else ()), *flags), stdout=True)
     assert proc.stdout is not None
@@ -74,6 +79,19 @@ def test_the_bridge_publishes_the_swarm_on_rmw_zenohs_keys(make_swarm) -> None: 
         summary = sw.wait_end(timeout=60)
         assert summary["ticks"] == SMALL["steps"]
         assert sw.procs.wait("bridge", 10) == 0, sw.procs.log("bridge")  # it exits after the final tick
+        # The bridge's last samples may still be on their way through the
+        # router when it has exited: wait for every logged tick's pose (the
+        # comparison below says what is missing, if anything is).
+        n_logged = len(sw.ticks())
+
+        def every_pose_came() -> bool:
+            with lock:
+                keys = [key for key, _, _ in got]
+            return all(keys.count(pose_key(i)) >= n_logged for i in range(4))
+
+        end = time.monotonic() + 10
+        while not every_pose_came() and time.monotonic() < end:
+            time.sleep(0.05)
         sub.undeclare()
 
     # the tokens, in the documented format
@@ -111,7 +129,7 @@ def test_the_bridge_publishes_the_swarm_on_rmw_zenohs_keys(make_swarm) -> None: 
     for key, payload, att in got:
         by_key.setdefault(key, []).append((payload, att))
     for i in range(4):
-        key = f"3/zswarm/agent{i}/pose/geometry_msgs::msg::dds_::PoseStamped_/{POSE_STAMPED.type_hash}"
+        key = pose_key(i)
         assert key in by_key, (len(got), sorted(by_key)[:3], sw.procs.log("bridge"))
         msgs = [STORE.deserialize_cdr(p, "geometry_msgs/msg/PoseStamped") for p, _ in by_key[key]]
         poses = [(m.pose.position.x, m.pose.position.y) for m in msgs]

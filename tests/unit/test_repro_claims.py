@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 
 from zswarm.repro import claims
-from zswarm.repro.data import Table, optimum_k
+from zswarm.repro.data import Table, optimum_k, optimum_k_rows, optimum_k_window
 from zswarm.repro.plan import FULL, QUICK, Grid, base_params, plan
 from zswarm.repro.stats import NUDGE, Estimate, Layout, t_interval, t_quantile
 
@@ -244,6 +244,48 @@ def test_optimum_k_refines_between_grid_points() -> None:
         for k in (1, 2, 4)
     )
     assert optimum_k(rising.over_k("evasive", 0.2, 1, 20, [1, 2, 4])) == 4.0
+
+
+def test_optimum_k_over_a_window_fits_every_point_in_it() -> None:
+    ks = [4, 5, 6, 7, 8, 10]
+    peak = np.array([[1 - (math.log(k) - math.log(6.5)) ** 2] for k in ks])
+    assert optimum_k_window(ks, peak, 4, 8)[0] == pytest.approx(6.5)  # 10 lies outside the window
+    # noise on one point moves the vertex less than the three-point rule moves it
+    noisy = peak.copy()
+    noisy[ks.index(7), 0] += 0.01
+    window = optimum_k_window(ks, noisy, 4, 8)[0]
+    three = optimum_k_rows(ks, noisy, ks.index(7))[0]
+    assert abs(window - 6.5) < abs(three - 6.5)
+    # a peak beyond the window is kept at the window's end; a valley gives the end rated higher
+    rising = np.array([[-((math.log(k) - math.log(20)) ** 2)] for k in ks])
+    assert optimum_k_window(ks, rising, 4, 8)[0] == pytest.approx(8.0)
+    valley = np.array([[(math.log(k) - math.log(5.5)) ** 2 + (0.1 if k == 4 else 0.0)] for k in ks])
+    assert optimum_k_window(ks, valley, 4, 8)[0] == pytest.approx(4.0)
+    with pytest.raises(ValueError, match="needs 3"):
+        optimum_k_window(ks, peak, 8, 10)
+
+
+def test_kstar_reads_the_second_stages_window_when_it_was_run() -> None:
+    grid_ks = (1, 2, 4, 8, 16, 32, 49)
+
+    def rec(k: int) -> dict[str, Any]:
+        return {"params": {"policy": "evasive", "v_target": 0.2, "n_targets": 1, "memory": 20, "k": k},
+                "seed": 0, "xi": 1 - (math.log(k) - math.log(5.5)) ** 2, "theta": 0.0}  # fmt: skip
+
+    first = claims.Draws(Table.from_records(rec(k) for k in grid_ks), n_boot=0)
+    assert first.kstar("evasive", 0.2, 1, 20, grid_ks)[0] == pytest.approx(5.5)  # three grid points
+    second = [rec(k) for k in (*grid_ks, 3, 5, 6, 7)]
+    second[-1]["xi"] += 0.02  # a noisy k = 7: the rules now differ
+    refined = claims.Draws(Table.from_records(second), n_boot=0)
+    assert refined.refined_window("evasive", 0.2, 1, 20, grid_ks) == (2, 8)
+    every = [1, 2, 3, 4, 5, 6, 7, 8, 16, 32, 49]
+    means = refined.over_k("evasive", 0.2, 1, 20, every)
+    got = refined.kstar("evasive", 0.2, 1, 20, grid_ks)[0]
+    assert got == pytest.approx(optimum_k_window(every, means, 2, 8)[0])
+    assert got != pytest.approx(optimum_k_rows(every, means, int(np.argmax(means[:, 0])))[0])
+    # a window not wholly run (k = 6 missing) is no window: the three-point rule
+    partial = claims.Draws(Table.from_records(r for r in second if r["params"]["k"] != 6), n_boot=0)
+    assert partial.refined_window("evasive", 0.2, 1, 20, grid_ks) is None
 
 
 def test_plan_runs_shared_points_once_with_distinct_seeds() -> None:

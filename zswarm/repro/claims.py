@@ -17,7 +17,7 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
-from zswarm.repro.data import Key, Table, optimum_k_rows
+from zswarm.repro.data import Key, Table, optimum_k_rows, optimum_k_window
 from zswarm.repro.plan import K_MEMORY, M_MAIN, POLICIES, V_AGENT, V_MAIN, Grid
 from zswarm.repro.stats import Estimate, Layout, point_draws, spearman, t_interval
 
@@ -176,13 +176,36 @@ class Draws:
         """The grid's ks with the refinement around this curve's optimum (plan.refinement), if run."""
         return sorted(set(ks) | set(self._curves.get((policy, float(v), j, m), [])))
 
+    def refined_window(
+        self, policy: str, v: float, j: int, m: int, ks: Sequence[int]
+    ) -> tuple[int, int] | None:
+        """The grid neighbours of the curve's optimum over the grid's ks, when
+        every integer k between them was run (the second stage, plan.refinement)."""
+        grid = sorted(ks)
+        best = int(np.argmax(self.chooser.over_k(policy, v, j, m, grid)[:, 0]))  # the first on a tie
+        if best in (0, len(grid) - 1):
+            return None
+        lo, hi = grid[best - 1], grid[best + 1]
+        have = set(self.curve_ks(policy, v, j, m, ks))
+        return (lo, hi) if hi - lo > 1 and all(k in have for k in range(lo, hi + 1)) else None
+
     def kstar(self, policy: str, v: float, j: int, m: int, ks: Sequence[int]) -> np.ndarray:
         """k* of a curve over the grid's ks and the refined ks around its optimum.
 
-        The grid point it is refined around (the argmax) is chosen once, from
-        the observed means: re-choosing it in every resample makes k* jump
-        between the brackets of near-equal points, and its interval with it."""
+        Where the second stage ran, the vertex of the least-squares parabola
+        in log k through every k of its window (`data.optimum_k_window`): a
+        smooth function of all those means, where the parabola through the
+        argmax and its two neighbours swings across its bracket on a flat
+        peak, in a skewed way no t interval follows (the coverage study,
+        tools/interval_coverage.py, measured 86 % for a nominal 95 % that way).
+        Elsewhere (no second stage, or the optimum at an end of the grid) the
+        three-point rule of `data.optimum_k_rows`. The window and the argmax
+        are chosen once, from the observed means: re-choosing them in every
+        resample makes k* jump between brackets, and its interval with it."""
         every = self.curve_ks(policy, v, j, m, ks)
+        window = self.refined_window(policy, v, j, m, ks)
+        if window is not None:
+            return optimum_k_window(every, self.over_k(policy, v, j, m, every), *window)
         at = int(np.argmax(self.chooser.over_k(policy, v, j, m, every)[:, 0]))
         return optimum_k_rows(every, self.over_k(policy, v, j, m, every), at)
 

@@ -110,6 +110,34 @@ def optimum_k(curve: Curve) -> float:
     return float(optimum_k_rows(curve.x, np.asarray(curve.xi_mean, dtype=float)[:, None])[0])
 
 
+def optimum_k_window(x: Sequence[float], ys: np.ndarray, lo: float, hi: float) -> np.ndarray:
+    """k* of each column of `ys` from every point of the window [lo, hi] of `x`.
+
+    The vertex of the least-squares parabola in log k through all the
+    window's points (at least three), kept inside the window; where the
+    fitted parabola opens upwards, the window's end it rates higher. The
+    window is the second stage's: the grid neighbours of the first stage's
+    optimum and every integer k between them, so a curve flat around its
+    peak gets k* from all of them, not from the three nearest a noisy
+    argmax (whose vertex swings from one end of its bracket to the other).
+    """
+    xs = np.asarray(x, dtype=float)
+    inside = (xs >= lo) & (xs <= hi)
+    if inside.sum() < 3:
+        raise ValueError(f"the window [{lo:g}, {hi:g}] holds {int(inside.sum())} of the ks, needs 3")
+    u = np.log(xs[inside])
+    mid = 0.5 * (u[0] + u[-1])
+    du = u - mid  # centred: a better conditioned fit
+    design = np.column_stack([du * du, du, np.ones_like(du)])
+    a, b, c = np.linalg.pinv(design) @ ys[inside]
+    ends = np.array([du[0], du[-1]])
+    fit_ends = a * ends[:, None] ** 2 + b * ends[:, None] + c
+    best_end = np.where(fit_ends[1] > fit_ends[0], ends[1], ends[0])
+    with np.errstate(divide="ignore", invalid="ignore"):
+        vertex = np.where(a < 0, -b / (2 * a), best_end)
+    return np.asarray(np.exp(mid + np.clip(vertex, ends[0], ends[1])))
+
+
 def optimum_k_rows(x: Sequence[float], ys: np.ndarray, at: int | None = None) -> np.ndarray:
     """k* of each column of `ys` (shape: len(x) by columns), refined between grid points.
 

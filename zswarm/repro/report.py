@@ -219,8 +219,10 @@ def _method(lines: list[str]) -> None:
         "if any check fails, is inconclusive if none fails and one is inconclusive, and passes otherwise. "
         "k\\* is read on a grid of spacing 1 around the optimum: once the grid's runs are in, every integer "
         "k between the grid neighbours of each compared curve's argmax is run as well (the refinement), and "
-        "k\\* is the argmax refined to the vertex of the parabola through it and its two neighbours in log "
-        "k; the argmax is chosen once from the observed means and its interval is kept inside the k run. "
+        "k\\* is the vertex of the least-squares parabola in log k through every k of that window (kept "
+        "inside it; a curve not refined, its optimum at an end of the grid, takes the parabola through "
+        "its argmax and two neighbours); the window is chosen once from the observed means and the "
+        "interval is kept inside the k run. "
         "Tables give mean ± the half-width of "
         "the 95 % t interval of the mean over seeds. The thresholds, fixed in `zswarm/repro/claims.py` "
         "before the full run (docs/reproduction.md gives the reading of each claim):",
