@@ -15,6 +15,12 @@ from zswarm.repro import resilience
 from zswarm.sim.executors import LocalPool
 
 
+@pytest.fixture(autouse=True)
+def no_git(monkeypatch: pytest.MonkeyPatch) -> None:
+    """The commit the table names, without starting git (a unit test starts no process)."""
+    monkeypatch.setattr(resilience, "code_state", lambda: ("git 0000000", False))
+
+
 def args_for(tmp: Path, *extra: str) -> argparse.Namespace:
     parser = argparse.ArgumentParser()
     resilience.configure(parser)
@@ -53,6 +59,7 @@ def test_the_experiment_writes_its_table_and_plots_and_resumes(tmp_path: Path) -
     assert points[("lost", 0.5)]["theta"] == pytest.approx(mean)
     table = (tmp_path / "table.md").read_text()
     assert "| 0.5 | 3 |" in table and "killed at once, never back" in table
+    assert "Code: git 0000000." in table, "the table names the code it came from"
     assert table.count("yes, bit for bit") == 3 and "NO" not in table.split("## The runtime")[1]
     for name in ("fraction.png", "chaos.png"):
         assert (tmp_path / name).read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"

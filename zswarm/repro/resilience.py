@@ -30,6 +30,7 @@ from zswarm.core.seeds import derive_seed
 from zswarm.faults import plan as plans
 from zswarm.params import ParamError, Params, add_param_arguments, params_from_args
 from zswarm.repro import resilience_processes as procs
+from zswarm.repro.command import code_state
 from zswarm.repro.stats import summarise
 from zswarm.sim import executors
 from zswarm.sim.sweep import Progress
@@ -379,7 +380,7 @@ def run(args: argparse.Namespace) -> int:
         f"at every point). The kill at once, and the start of chaos, at tick {kill_at}; a killed agent that "
         f"returns does so {delay} ticks later, where it was, with a fresh memory. Xi and Theta over the "
         "whole run (Theta over all N agents, present or not, as the runtime counts it); 95 % t intervals "
-        "of the mean."
+        f"of the mean. Code: {code_state()[0]}."
     )
     write_table(out / "table.md", points, runtime, about, *processes)
     write_plots(out, points, runtime, *processes)
