@@ -196,8 +196,8 @@ class Draws:
         in log k through every k of its window (`data.optimum_k_window`): a
         smooth function of all those means, where the parabola through the
         argmax and its two neighbours swings across its bracket on a flat
-        peak, in a skewed way no t interval follows (the coverage study,
-        tools/interval_coverage.py, measured 86 % for a nominal 95 % that way).
+        peak, in a skewed way no t interval follows (tools/interval_coverage.py
+        finds that rule's intervals well under their nominal 95 %).
         Elsewhere (no second stage, or the optimum at an end of the grid) the
         three-point rule of `data.optimum_k_rows`. The window and the argmax
         are chosen once, from the observed means: re-choosing them in every
